@@ -1,0 +1,178 @@
+"""Structured configuration: the schema of every Hydra config group.
+
+Each constant of the model has a field here; ``docs/model.md`` says where each
+default comes from. The dataclasses are registered in Hydra's ConfigStore so
+that a misspelt key or a wrong type fails at start-up, and ``validate``
+checks value ranges before any simulation starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from omegaconf import MISSING
+
+
+@dataclass
+class ScenarioConfig:
+    """The kitting task (SPEC §2): pattern, tables, distances, stocks."""
+
+    pattern: str = "B"
+    patterns_file: str = ""  # empty: the copy of the study's patterns.json shipped in the package
+    # Which table of each agent holds each color.
+    human_table: dict = field(
+        default_factory=lambda: {"green": "HT1", "orange": "HT1", "pink": "HT2", "blue": "HT2"}
+    )
+    robot_table: dict = field(
+        default_factory=lambda: {"green": "RT1", "orange": "RT2", "pink": "RT1", "blue": "RT2"}
+    )
+    # Round-trip walking distance per block, metres, from the study's travel logs.
+    human_trip_m: dict = field(default_factory=lambda: {"HT1": 7.0, "HT2": 17.0})
+    robot_trip_m: dict = field(default_factory=lambda: {"RT1": 4.0, "RT2": 12.0})
+    # Equivalent distance of picking, scanning and placing (calibrated, SPEC §2).
+    d_handle_m: float = 6.0
+    human_stock: int = 10  # blocks of each color on the human's tables
+    robot_stock: int = 8  # blocks of each color on the robot's tables
+
+
+@dataclass
+class DriftConfig:
+    """An optional change of the human's parameters part-way through the task."""
+
+    at_fraction: Optional[float] = None  # fraction of spots placed correctly when it happens
+    p_follow: Optional[float] = None
+    p_error: Optional[float] = None
+
+
+@dataclass
+class HumanConfig:
+    """The synthetic human of the simulation study (SPEC §4)."""
+
+    p_follow: float = 0.6
+    p_error: float = 0.1
+    speed: float = 1.2  # m/s
+    p_reject: float = 0.0
+    p_self_correct: float = 0.0
+    close_weight: float = 2.0  # weight of a close-table candidate in the H1/H4 draw
+    far_weight: float = 2.0  # weight of a far-table candidate in the H2 draw
+    # g(p_follow) = a p^2 + b p + c: probability that an own move is an assignment to the robot.
+    assign_poly: list = field(default_factory=lambda: [0.3636, -1.356, 0.9982])
+    assign_time_s: float = 2.0  # tablet time of an assignment to the robot (H2)
+    reject_time_s: float = 5.0  # extra effort of rejecting a robot assignment (H6)
+    drift: DriftConfig = field(default_factory=DriftConfig)
+
+
+@dataclass
+class RobotConfig:
+    """The robot's physical action times (SPEC §2)."""
+
+    durations: str = "nominal"  # nominal | measured
+    nominal_s: dict = field(default_factory=lambda: {"RT1": 55.0, "RT2": 75.0})
+    measured_s: dict = field(default_factory=lambda: {"RT1": 140.0, "RT2": 158.0, "return": 170.0})
+    sa_dwell_s: float = 10.0  # time the robot spends at the shared area per action (red light on)
+
+
+@dataclass
+class EstimatorConfig:
+    """The robot's belief update (SPEC §5)."""
+
+    grid_f: int = 11
+    grid_e: int = 11
+    prior_f: float = 0.7
+    prior_e: float = 0.1
+    window: int = 3
+    lead_weight: float = 10.0  # a: weight of an assignment to the robot among leading actions
+    eps: float = 1e-3
+    empty_lead: float = 0.95  # likelihood factor of an assignment with an empty history
+    sn_scale: float = 0.1
+    sn_shape: float = 0.1
+    sn_loc_cap: float = 1.1
+    normalise_transition: bool = True
+
+
+@dataclass
+class PlannerConfig:
+    """Planner variant (SPEC §6)."""
+
+    name: str = "adaptive"  # adaptive | nonadaptive_e0 | nonadaptive_e035
+    adaptive: bool = True
+    fixed_p_f: float = 1.0  # used when adaptive is false
+    fixed_p_e: float = 0.0
+    cf_factor: float = 1.5  # c_f = c_v = cf_factor * (max t^r + max t^h)
+    ce_factor: float = 2.0  # c_e = ce_factor * c_f
+
+
+@dataclass
+class SolverConfig:
+    """CP-SAT settings and the host-side decision pool."""
+
+    time_limit_s: float = 2.0
+    seed: int = 0
+    num_search_workers: int = 1
+    cost_scale: int = 100  # costs and durations are integers in units of 1/cost_scale s
+    max_retries: int = 5  # no-good re-allocations before the greedy fallback
+    processes: int = 0  # worker processes for a batch of decisions; 0 = one per core
+    min_batch_for_pool: int = 64  # fewer pending decisions than this are solved in-process
+    cache: bool = True
+
+
+@dataclass
+class DynamicsConfig:
+    """Which dynamics backend advances the episodes (SPEC §8)."""
+
+    name: str = "event"  # event | mjx
+    duration_noise: float = 0.0  # relative sd of human/robot durations (event dynamics)
+
+
+@dataclass
+class EpisodeConfig:
+    timeout_s: float = 3 * 3600.0
+    max_decisions: int = 128  # length of the per-episode belief trajectory record
+    max_events: int = 4096  # safety cap on events per episode before it is marked stuck
+
+
+@dataclass
+class RunConfig:
+    """Top-level config of ``hrcsim run``."""
+
+    defaults: list = field(default_factory=lambda: [
+        {"scenario": "kitting"},
+        {"human": "cell"},
+        {"planner": "adaptive"},
+        {"dynamics": "event"},
+        {"solver": "cpsat"},
+        "_self_",
+    ])
+    scenario: ScenarioConfig = MISSING
+    human: HumanConfig = MISSING
+    planner: PlannerConfig = MISSING
+    dynamics: DynamicsConfig = MISSING
+    solver: SolverConfig = MISSING
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    n_humans: int = 200
+    seed: int = 0
+    batch_size: int = 4096  # episodes advanced together; results do not depend on it
+    out: Optional[str] = None
+    quiet: bool = False
+
+
+def register() -> None:
+    """Register the schema and the group schemas in Hydra's ConfigStore."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(name="run_schema", node=RunConfig)
+    cs.store(group="scenario", name="schema", node=ScenarioConfig)
+    cs.store(group="human", name="schema", node=HumanConfig)
+    cs.store(group="planner", name="schema", node=PlannerConfig)
+    cs.store(group="dynamics", name="schema", node=DynamicsConfig)
+    cs.store(group="solver", name="schema", node=SolverConfig)
+
+
+def to_container(cfg: Any) -> dict:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(cfg, resolve=True)
