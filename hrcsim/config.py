@@ -99,6 +99,7 @@ class PlannerConfig:
     adaptive: bool = True
     fixed_p_f: float = 1.0  # used when adaptive is false
     fixed_p_e: float = 0.0
+    assumed_human_speed: float = 1.2  # m/s: the planner's model of every human (the study planner's)
     cf_factor: float = 1.5  # c_f = c_v = cf_factor * (max t^r + max t^h)
     ce_factor: float = 2.0  # c_e = ce_factor * c_f
 
@@ -133,17 +134,18 @@ class EpisodeConfig:
 
 
 @dataclass
+class StudyConfig:
+    """The grid of the paper's simulation study (SPEC §10)."""
+
+    p_follow: list = field(default_factory=lambda: [0.3, 0.6, 0.9])
+    p_error: list = field(default_factory=lambda: [0.1, 0.4, 0.8])
+    planners: list = field(default_factory=lambda: ["nonadaptive_e0", "nonadaptive_e035", "adaptive"])
+
+
+@dataclass
 class RunConfig:
     """Top-level config of ``hrcsim run``."""
 
-    defaults: list = field(default_factory=lambda: [
-        {"scenario": "kitting"},
-        {"human": "cell"},
-        {"planner": "adaptive"},
-        {"dynamics": "event"},
-        {"solver": "cpsat"},
-        "_self_",
-    ])
     scenario: ScenarioConfig = MISSING
     human: HumanConfig = MISSING
     planner: PlannerConfig = MISSING
@@ -152,6 +154,7 @@ class RunConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    study: StudyConfig = field(default_factory=StudyConfig)
     n_humans: int = 200
     seed: int = 0
     batch_size: int = 4096  # episodes advanced together; results do not depend on it
@@ -165,11 +168,11 @@ def register() -> None:
 
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
-    cs.store(group="scenario", name="schema", node=ScenarioConfig)
-    cs.store(group="human", name="schema", node=HumanConfig)
-    cs.store(group="planner", name="schema", node=PlannerConfig)
-    cs.store(group="dynamics", name="schema", node=DynamicsConfig)
-    cs.store(group="solver", name="schema", node=SolverConfig)
+    cs.store(group="scenario", name="scenario_schema", node=ScenarioConfig)
+    cs.store(group="human", name="human_schema", node=HumanConfig)
+    cs.store(group="planner", name="planner_schema", node=PlannerConfig)
+    cs.store(group="dynamics", name="dynamics_schema", node=DynamicsConfig)
+    cs.store(group="solver", name="solver_schema", node=SolverConfig)
 
 
 def to_container(cfg: Any) -> dict:

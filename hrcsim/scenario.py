@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ def load_patterns(path: str = "") -> dict[str, list[str]]:
     if path:
         text = Path(path).read_text()
     else:
-        text = resources.files("hrcsim").joinpath("data/patterns.json").read_text()
+        text = (Path(__file__).parent / "data" / "patterns.json").read_text()
     raw = json.loads(text)["patterns"]
     return {name: [c for ws in p["colors"] for c in ws] for name, p in raw.items()}
 

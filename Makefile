@@ -1,0 +1,32 @@
+# hrcsim: set up, reproduce the study, test, benchmark.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+N ?= 40
+
+.PHONY: setup reproduce test test-fast bench clean
+
+$(STAMP): requirements.lock pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q -r requirements.lock
+	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+# The paper's 9 human cells x 3 planners at N humans per cell; prints the tables.
+reproduce: $(STAMP)
+	$(BIN)/hrcsim study n_humans=$(N) out=results/study_N$(N)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
+bench: $(STAMP)
+	$(BIN)/python -m benchmarks.run
+
+clean:
+	rm -rf $(VENV) .pytest_cache

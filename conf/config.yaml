@@ -1,0 +1,21 @@
+# hrcsim: one scenario, one population cell, one planner.
+defaults:
+  - run_schema
+  - scenario: kitting
+  - human: cell
+  - planner: adaptive
+  - dynamics: event
+  - solver: cpsat
+  - _self_
+
+n_humans: 200
+seed: 0
+
+hydra:
+  run:
+    dir: results/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: results/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,3 @@
+# OR-Tools CP-SAT, one search worker per solve; decisions spread over processes.
+defaults:
+  - solver_schema

@@ -1,0 +1,190 @@
+"""The ``hrcsim`` command: subcommands that each take Hydra overrides.
+
+    hrcsim run [overrides]       one scenario cell, N humans, summary + Parquet
+    hrcsim study [overrides]     the 9 human cells x 3 planners, printed tables
+    hrcsim offline [overrides]   makespan-optimal allocation, as JSON
+
+``run`` and ``study`` are Hydra applications (``--help``, ``-m``, ``--cfg``
+work as usual); ``offline`` composes the same config without a run folder.
+User errors (bad keys, values out of range) print one message and exit 2.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+USAGE = __doc__.split("\n\n")[1]
+EXIT_USER_ERROR = 2
+
+
+def conf_dir() -> str:
+    """The Hydra config folder: ``$HRCSIM_CONF`` or the repository's ``conf/``."""
+    env = os.environ.get("HRCSIM_CONF")
+    return str(Path(env).resolve()) if env else str(Path(__file__).resolve().parent.parent / "conf")
+
+
+def _fail(msg: str) -> None:
+    print(f"hrcsim: {msg}", file=sys.stderr)
+    sys.exit(EXIT_USER_ERROR)
+
+
+def _prepare(cfg):
+    """Typed config objects, validated; exits with a message on a user error."""
+    import logging
+
+    from omegaconf import OmegaConf
+
+    logging.getLogger("jax").setLevel(logging.WARNING)
+
+    from hrcsim import validate
+
+    try:
+        obj = OmegaConf.to_object(cfg)
+        validate.check(obj)
+    except validate.ConfigError as exc:
+        _fail(str(exc))
+    except Exception as exc:  # omegaconf validation errors name the key and the value
+        if type(exc).__module__.startswith("omegaconf"):
+            _fail(f"invalid configuration: {exc}")
+        raise
+    return obj
+
+
+def _out_dir(obj) -> Path:
+    if obj.out:
+        return Path(obj.out)
+    from hydra.core.hydra_config import HydraConfig
+
+    return Path(HydraConfig.get().runtime.output_dir)
+
+
+def _progress(done, total, elapsed):
+    rate = done / elapsed if elapsed > 0 else float("nan")
+    eta = (total - done) / rate if rate > 0 else float("nan")
+    print(f"  {done}/{total} episodes, {rate:.1f} episodes/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+
+
+def _timing_line(r) -> str:
+    t = r.timing
+    return (
+        f"wall {t.total_s:.1f} s: stepping {t.stepping_s:.1f} s, planning {t.planning_s:.1f} s, "
+        f"transfer {t.transfer_s:.2f} s, compile {t.compile_s:.1f} s, rest {t.rest_s:.1f} s; "
+        f"{t.rounds} rounds, {t.decisions} decisions, {r.pool['solved']} solved, "
+        f"{r.pool['cache_hits']} cache hits"
+    )
+
+
+def _write(result, out: Path) -> list[Path]:
+    from hrcsim import results
+
+    out.mkdir(parents=True, exist_ok=True)
+    return [
+        results.write_parquet(result.episodes, out / "episodes.parquet"),
+        results.write_parquet(result.trajectories, out / "trajectories.parquet"),
+    ]
+
+
+def task_run(cfg) -> None:
+    obj = _prepare(cfg)
+    from hrcsim import population, simulate, stats, task
+
+    cell = population.cell_from_config(obj.human, obj.planner)
+    print(
+        f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
+        f"pattern={obj.scenario.pattern} dynamics={obj.dynamics.name} N={obj.n_humans} seed={obj.seed}"
+    )
+    r = simulate.simulate(obj, [cell], obj.n_humans, progress=None if obj.quiet else _progress)
+    df = r.episodes
+    for metric in ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan"):
+        print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
+    counts = df.status.value_counts()
+    print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in task.STATUS_NAMES[1:]))
+    print("  " + _timing_line(r))
+    for p in _write(r, _out_dir(obj)):
+        print(f"  wrote {p}")
+
+
+def task_study(cfg) -> None:
+    obj = _prepare(cfg)
+    from hrcsim import simulate, study
+
+    planners = {name: _compose_planner(name) for name in obj.study.planners}
+    cells = study.cells(obj.study, planners, obj.human)
+    print(
+        f"hrcsim study: {len(cells)} cells x {obj.n_humans} humans, pattern={obj.scenario.pattern}, "
+        f"dynamics={obj.dynamics.name}, seed={obj.seed}",
+        flush=True,
+    )
+    r = simulate.simulate(obj, cells, obj.n_humans, progress=None if obj.quiet else _progress)
+    df = r.episodes
+    print()
+    print(study.markdown(study.table(df, "n_human_errors"), "Mean human errors [95% CI]"))
+    print()
+    print(study.markdown(study.table(df, "n_assigned_to_human"), "Mean subtasks assigned to the human [95% CI]"))
+    print()
+    print(study.markdown(study.table(df, "makespan", 0), "Mean makespan, s [95% CI]"))
+    print()
+    counts = df.status.value_counts()
+    print("status: " + ", ".join(f"{k}={int(v)}" for k, v in counts.items()))
+    print(_timing_line(r))
+    for p in _write(r, _out_dir(obj)):
+        print(f"wrote {p}")
+
+
+def _compose_planner(name: str):
+    """A planner variant's config, composed inside the running Hydra app."""
+    from hydra import compose
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_object(compose(config_name="config", overrides=[f"planner={name}"])).planner
+
+
+def cmd_offline(args: list[str]) -> int:
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from hrcsim import offline, scenario
+
+    try:
+        with initialize_config_dir(config_dir=conf_dir(), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=args)
+    except (HydraException, OmegaConfBaseException) as exc:
+        _fail(str(exc))
+    obj = _prepare(cfg)
+    scen = scenario.build(obj.scenario, obj.robot)
+    print(json.dumps(offline.offline_allocation(scen, float(obj.human.speed), obj.solver)))
+    return 0
+
+
+def _hydra_app(fn):
+    import hydra
+
+    return hydra.main(config_path=conf_dir(), config_name="config", version_base="1.3")(fn)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print("usage: hrcsim <command> [hydra overrides]\n\n" + USAGE)
+        return 0
+    sub, rest = argv[0], argv[1:]
+    from hrcsim import config
+
+    config.register()
+    if sub == "offline":
+        return cmd_offline(rest)
+    apps = {"run": task_run, "study": task_study}
+    if sub not in apps:
+        _fail(f"unknown command {sub!r}; commands: offline, {', '.join(apps)}")
+    sys.argv = [f"hrcsim {sub}"] + rest
+    _hydra_app(apps[sub])()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

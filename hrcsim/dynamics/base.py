@@ -1,0 +1,30 @@
+"""The interface every dynamics backend implements.
+
+The engine asks a backend, inside jit and for one episode at a time, how
+long a human or robot action lasts once started and during which interval
+the robot occupies the shared area (the red light). A backend may keep
+physical state of its own in the episode (``init``); the event backend keeps
+none.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import jax
+
+
+class Dynamics(Protocol):
+    name: str
+
+    def human_duration(self, speed: jax.Array, act: jax.Array, color: jax.Array, key: jax.Array) -> jax.Array:
+        """Seconds from the human's decision to the end of its action (placement or tablet)."""
+
+    def robot_timing(self, act: jax.Array, spot: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(duration, start offset, end offset) of a robot action and of its red-light interval."""
+
+    def human_travel(self, act: jax.Array, color: jax.Array) -> jax.Array:
+        """Metres the human walks for an action."""
+
+    def robot_travel(self, act: jax.Array, spot: jax.Array) -> jax.Array:
+        """Metres the robot base travels for an action."""

@@ -1,0 +1,462 @@
+"""The episode engine: a batch of collaborations advanced in rounds (SPEC §7).
+
+Each round, one jitted ``advance`` runs every unfinished episode forward,
+event by event, until it waits for a robot decision (or ends). The host then
+reads the pending decisions in one transfer, plans them with CP-SAT, and one
+jitted ``apply_plans`` writes the plans back. Per-episode logic is written
+for a single episode and vmapped; invalid moves are masked, never branched.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hrcsim import estimator, human, task
+
+INF = jnp.float32(jnp.inf)
+
+# Robot phases.
+R_WAIT_FIRST = 0  # waits for the human's first action
+R_NEEDS_PLAN = 1  # idle, the host must plan
+R_BUSY = 2
+R_IDLE = 3  # the last plan had nothing for it; re-plans when the task changes
+
+PHYSICAL_HUMAN = (task.H_DO, task.H_DO_ASSIGNED, task.H_RETURN)
+
+
+class EpisodeParams(NamedTuple):
+    """Per-episode inputs: the human and the planner variant."""
+
+    human: human.HumanParams
+    adaptive: jax.Array  # bool: beliefs are updated and used
+    fixed_p_f: jax.Array
+    fixed_p_e: jax.Array
+    key: jax.Array
+
+
+class Counters(NamedTuple):
+    wrong_placements: jax.Array
+    wrong_assignments: jax.Array
+    assigned_to_human: jax.Array  # R2
+    assigned_to_robot: jax.Array  # H2
+    followed: jax.Array  # H4
+    robot_rejects: jax.Array  # R6
+    human_rejects: jax.Array  # H6
+    robot_returns: jax.Array  # R3
+    human_returns: jax.Array  # H3
+    human_by_robot: jax.Array  # the robot did a spot it had assigned to the human
+    decisions: jax.Array
+    events: jax.Array
+
+
+class EpisodeState(NamedTuple):
+    t: jax.Array
+    status: jax.Array
+    key: jax.Array
+    spot_state: jax.Array  # (20,)
+    spot_block: jax.Array  # (20,) color on the spot, -1 empty
+    human_stock: jax.Array  # (4,)
+    robot_stock: jax.Array  # (4,)
+    h_act: jax.Array
+    h_spot: jax.Array
+    h_color: jax.Array
+    h_wrong: jax.Array
+    h_end: jax.Array
+    h_waiting: jax.Array
+    p_follow: jax.Array  # current behaviour (after any drift)
+    p_error: jax.Array
+    drifted: jax.Array
+    r_phase: jax.Array
+    r_act: jax.Array
+    r_spot: jax.Array
+    r_end: jax.Array
+    r_sa_start: jax.Array
+    r_sa_end: jax.Array
+    belief: estimator.Belief
+    n: Counters
+    placed: jax.Array  # (2, 4) correct placements by agent (0 human, 1 robot) and color
+    h_idle: jax.Array
+    r_idle: jax.Array
+    h_red_wait: jax.Array
+    h_travel: jax.Array
+    r_travel: jax.Array
+    traj_t: jax.Array  # (D,) belief trajectory at robot decisions
+    traj_pf: jax.Array
+    traj_pe: jax.Array
+    traj_assigned: jax.Array  # cumulative R2 count after each decision
+
+
+class DecisionView(NamedTuple):
+    """What the host needs to plan: one row per episode, one transfer per round."""
+
+    pending: jax.Array  # (B,) bool
+    spot_state: jax.Array
+    human_spot: jax.Array  # spot the human physically works on, -1 none
+    human_remaining: jax.Array
+    robot_can: jax.Array
+    human_can: jax.Array
+    b_f: jax.Array  # beliefs; the host takes their means in float64 so that plans
+    b_e: jax.Array  # do not depend on how the batch is vectorised
+    adaptive: jax.Array
+    fixed_p_f: jax.Array
+    fixed_p_e: jax.Array
+
+
+class Engine:
+    """Static, host-side description of a run; builds the jitted round functions."""
+
+    def __init__(self, scenario, human_cfg, est_cfg, episode_cfg, dynamics):
+        self.scenario = scenario
+        self.dyn = dynamics
+        self.est = estimator.make_params(est_cfg)
+        self.window = int(est_cfg.window)
+        self.timeout = float(episode_cfg.timeout_s)
+        self.max_events = int(episode_cfg.max_events)
+        self.n_traj = int(episode_cfg.max_decisions)
+        self.colors = jnp.asarray(scenario.colors, jnp.int32)
+        self.pred = jnp.asarray(task.predecessor(), jnp.int32)
+        self.consts = human.HumanConstants(
+            p_reject=float(human_cfg.p_reject),
+            p_self_correct=float(human_cfg.p_self_correct),
+            close_weight=float(human_cfg.close_weight),
+            far_weight=float(human_cfg.far_weight),
+            assign_poly=tuple(float(x) for x in human_cfg.assign_poly),
+            human_far=jnp.asarray(scenario.human_far),
+            colors=self.colors,
+        )
+        self.advance = jax.jit(jax.vmap(self._advance_one))
+        self.apply_plans = jax.jit(jax.vmap(self._apply_plan))
+        self.view = jax.jit(jax.vmap(self._view))
+        self.init = jax.jit(jax.vmap(self._init))
+
+    # ------------------------------------------------------------------ init
+    def _init(self, ep: EpisodeParams) -> EpisodeState:
+        z = jnp.int32(0)
+        zf = jnp.float32(0.0)
+        d = self.n_traj
+        return EpisodeState(
+            t=zf,
+            status=jnp.int32(task.RUNNING),
+            key=ep.key,
+            spot_state=jnp.full(task.N_SPOTS, task.INITIAL, jnp.int32),
+            spot_block=jnp.full(task.N_SPOTS, -1, jnp.int32),
+            human_stock=jnp.full(task.N_COLORS, self.scenario.human_stock, jnp.int32),
+            robot_stock=jnp.full(task.N_COLORS, self.scenario.robot_stock, jnp.int32),
+            h_act=z,
+            h_spot=jnp.int32(-1),
+            h_color=jnp.int32(-1),
+            h_wrong=jnp.bool_(False),
+            h_end=INF,
+            h_waiting=jnp.bool_(False),
+            p_follow=ep.human.p_follow.astype(jnp.float32),
+            p_error=ep.human.p_error.astype(jnp.float32),
+            drifted=jnp.bool_(False),
+            r_phase=jnp.int32(R_WAIT_FIRST),
+            r_act=z,
+            r_spot=jnp.int32(-1),
+            r_end=INF,
+            r_sa_start=INF,
+            r_sa_end=INF,
+            belief=estimator.init_belief(self.est, self.window),
+            n=Counters(*([z] * len(Counters._fields))),
+            placed=jnp.zeros((2, task.N_COLORS), jnp.int32),
+            h_idle=zf,
+            r_idle=zf,
+            h_red_wait=zf,
+            h_travel=zf,
+            r_travel=zf,
+            traj_t=jnp.full(d, jnp.nan, jnp.float32),
+            traj_pf=jnp.full(d, jnp.nan, jnp.float32),
+            traj_pe=jnp.full(d, jnp.nan, jnp.float32),
+            traj_assigned=jnp.full(d, -1, jnp.int32),
+        )
+
+    # --------------------------------------------------------------- helpers
+    def _robot_busy_spot(self, s):
+        return jnp.where(s.r_phase == R_BUSY, s.r_spot, -1)
+
+    def _human_busy_spot(self, s):
+        physical = (s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED) | (s.h_act == task.H_RETURN)
+        return jnp.where(physical, s.h_spot, -1)
+
+    def _available(self, s):
+        """Empty spots nobody works on whose predecessor holds a block."""
+        idx = jnp.arange(task.N_SPOTS)
+        busy = (idx == self._robot_busy_spot(s)) | (idx == self._human_busy_spot(s))
+        pred_ok = (self.pred < 0) | (s.spot_block[jnp.maximum(self.pred, 0)] >= 0)
+        return (s.spot_block < 0) & ~busy & pred_ok
+
+    def _pending_assignments(self, s):
+        to_human = (s.spot_state == task.ASSIGNED_HUMAN) & (s.spot_block < 0)
+        to_robot = (s.spot_state == task.ASSIGNED_ROBOT_CORRECT) | (s.spot_state == task.ASSIGNED_ROBOT_WRONG)
+        return to_human.any() | to_robot.any()
+
+    # ------------------------------------------------------- human decision
+    def _human_decides(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
+        key, k_choice, k_dur = jax.random.split(s.key, 3)
+        hp = ep.human
+        frac = (s.spot_state == task.PLACED_CORRECT).mean()
+        drift_now = ~s.drifted & (frac >= hp.drift_at)
+        p_follow = jnp.where(drift_now, hp.p_follow_after, s.p_follow)
+        p_error = jnp.where(drift_now, hp.p_error_after, s.p_error)
+
+        available = self._available(s)
+        idx = jnp.arange(task.N_SPOTS)
+        misplaced_free = (s.spot_state == task.MISPLACED) & (idx != self._robot_busy_spot(s))
+        ch = human.decide(self.consts, p_follow, p_error, k_choice, s.spot_state, available, s.human_stock, misplaced_free)
+        act, spot = ch.act, ch.spot
+        sp = jnp.maximum(spot, 0)
+        color = jnp.where(act == task.H_RETURN, s.spot_block[sp], ch.color)
+        is_place = (act == task.H_DO) | (act == task.H_DO_ASSIGNED)
+        none = act == task.H_NONE
+
+        # Beliefs: the choice is a following observation, an assignment also an error one.
+        pending = self._pending_assignments(s)
+        f_cls = jnp.select(
+            [act == task.H_DO_ASSIGNED, act == task.H_ASSIGN],
+            [task.F_FOLLOW, task.F_ASSIGN],
+            task.F_OTHER,
+        )
+        f_relevant = (act == task.H_DO_ASSIGNED) | (act == task.H_ASSIGN) | (act == task.H_DO) | (act == task.H_REJECT)
+        belief = estimator.update_follow(self.est, s.belief, f_cls, ep.adaptive & pending & ch.real_choice & f_relevant)
+        belief = estimator.update_error(self.est, belief, ch.wrong, ep.adaptive & (act == task.H_ASSIGN))
+
+        state = s.spot_state
+        state = jnp.where(
+            (idx == spot) & (act == task.H_ASSIGN),
+            jnp.where(ch.wrong, task.ASSIGNED_ROBOT_WRONG, task.ASSIGNED_ROBOT_CORRECT),
+            state,
+        )
+        state = jnp.where((idx == spot) & (act == task.H_REJECT), task.INITIAL, state)
+        stock = s.human_stock - jnp.where(is_place, jax.nn.one_hot(jnp.maximum(color, 0), task.N_COLORS, dtype=jnp.int32), 0)
+
+        dur = self.dyn.human_duration(hp.speed, act, color, k_dur)
+        wake = (s.r_phase == R_WAIT_FIRST) | (s.r_phase == R_IDLE)
+        n = s.n._replace(
+            assigned_to_robot=s.n.assigned_to_robot + (act == task.H_ASSIGN),
+            wrong_assignments=s.n.wrong_assignments + ((act == task.H_ASSIGN) & ch.wrong),
+            human_rejects=s.n.human_rejects + (act == task.H_REJECT),
+        )
+        return s._replace(
+            key=key,
+            spot_state=state,
+            human_stock=stock,
+            h_act=act,
+            h_spot=spot,
+            h_color=color,
+            h_wrong=ch.wrong,
+            h_end=jnp.where(none, INF, s.t + dur),
+            h_waiting=none,
+            p_follow=p_follow,
+            p_error=p_error,
+            drifted=s.drifted | drift_now,
+            r_phase=jnp.where(~none & wake, R_NEEDS_PLAN, s.r_phase),
+            belief=belief,
+            n=n,
+            h_travel=s.h_travel + self.dyn.human_travel(act, color),
+        )
+
+    # ----------------------------------------------------------- next event
+    def _next_event(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
+        th = jnp.where(s.h_act != task.H_NONE, s.h_end, INF)
+        tr = jnp.where(s.r_phase == R_BUSY, s.r_end, INF)
+        t_new = jnp.minimum(th, tr)
+        stuck = ~jnp.isfinite(t_new)
+        t_new = jnp.where(stuck, s.t, t_new)
+        human_first = (th <= tr) & ~stuck
+        robot_ev = (tr < th) & ~stuck
+        dt = t_new - s.t
+        h_idle = s.h_idle + jnp.where(s.h_act == task.H_NONE, dt, 0.0)
+        r_idle = s.r_idle + jnp.where((s.r_phase == R_IDLE) | (s.r_phase == R_WAIT_FIRST), dt, 0.0)
+
+        idx = jnp.arange(task.N_SPOTS)
+        # Human event: an action at the shared area waits while the robot is there (red light).
+        h_phys = (s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED) | (s.h_act == task.H_RETURN)
+        red = (s.r_phase == R_BUSY) & (s.r_sa_start <= t_new) & (t_new < s.r_sa_end)
+        h_blocked = human_first & h_phys & red
+        h_done = human_first & ~h_blocked
+        place = h_done & ((s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED))
+        hret = h_done & (s.h_act == task.H_RETURN)
+        hs = jnp.maximum(s.h_spot, 0)
+        correct = s.h_color == self.colors[hs]
+        at_h = idx == s.h_spot
+
+        block = s.spot_block
+        block = jnp.where(at_h & place, s.h_color, block)
+        block = jnp.where(at_h & hret, -1, block)
+        state = s.spot_state
+        state = jnp.where(at_h & place, jnp.where(correct, task.PLACED_CORRECT, task.MISPLACED), state)
+        state = jnp.where(at_h & hret, task.INITIAL, state)
+        hc = jax.nn.one_hot(jnp.maximum(s.h_color, 0), task.N_COLORS, dtype=jnp.int32)
+        human_stock = s.human_stock + jnp.where(hret, hc, 0)
+        placed = s.placed.at[0].add(jnp.where(place & correct, hc, 0))
+        belief = estimator.update_error(self.est, s.belief, ~correct, ep.adaptive & place & (s.h_act == task.H_DO))
+
+        # Robot event: its physical action ends; it needs a plan.
+        rs = jnp.maximum(s.r_spot, 0)
+        at_r = idx == s.r_spot
+        r_place = robot_ev & ((s.r_act == task.R_DO) | (s.r_act == task.R_DO_ASSIGNED))
+        r_ret = robot_ev & (s.r_act == task.R_RETURN)
+        returned = s.spot_block[rs]
+        block = jnp.where(at_r & r_place, self.colors[rs], block)
+        block = jnp.where(at_r & r_ret, -1, block)
+        state = jnp.where(at_r & r_place, task.PLACED_CORRECT, state)
+        state = jnp.where(at_r & r_ret, task.INITIAL, state)
+        rc = jax.nn.one_hot(self.colors[rs], task.N_COLORS, dtype=jnp.int32)
+        placed = placed.at[1].add(jnp.where(r_place, rc, 0))
+        # A returned wrong block goes back to the human's side via the conveyor.
+        human_stock = human_stock + jnp.where(
+            r_ret, jax.nn.one_hot(jnp.maximum(returned, 0), task.N_COLORS, dtype=jnp.int32), 0
+        )
+
+        n = s.n._replace(
+            wrong_placements=s.n.wrong_placements + (place & ~correct & (s.h_act == task.H_DO)),
+            followed=s.n.followed + (place & (s.h_act == task.H_DO_ASSIGNED)),
+            human_returns=s.n.human_returns + hret,
+            robot_returns=s.n.robot_returns + r_ret,
+            events=s.n.events + 1,
+        )
+        r_phase = jnp.where(robot_ev, R_NEEDS_PLAN, s.r_phase)
+        r_phase = jnp.where(h_done & (r_phase == R_IDLE), R_NEEDS_PLAN, r_phase)
+        done = (state == task.PLACED_CORRECT).all()
+        status = jnp.select(
+            [done, t_new > self.timeout, stuck | (n.events >= self.max_events)],
+            [task.DONE, task.TIMEOUT, task.STUCK],
+            task.RUNNING,
+        )
+        return s._replace(
+            t=t_new,
+            status=jnp.int32(status),
+            spot_state=state,
+            spot_block=block,
+            human_stock=human_stock,
+            h_act=jnp.where(h_done, task.H_NONE, s.h_act),
+            h_spot=jnp.where(h_done, -1, s.h_spot),
+            h_end=jnp.where(h_blocked, s.r_sa_end, jnp.where(h_done, INF, s.h_end)),
+            h_waiting=jnp.where(h_done | robot_ev, False, s.h_waiting),
+            h_red_wait=s.h_red_wait + jnp.where(h_blocked, s.r_sa_end - t_new, 0.0),
+            r_phase=r_phase,
+            r_act=jnp.where(robot_ev, task.R_NONE, s.r_act),
+            r_spot=jnp.where(robot_ev, -1, s.r_spot),
+            r_end=jnp.where(robot_ev, INF, s.r_end),
+            r_sa_start=jnp.where(robot_ev, INF, s.r_sa_start),
+            r_sa_end=jnp.where(robot_ev, INF, s.r_sa_end),
+            belief=belief,
+            n=n,
+            placed=placed,
+            h_idle=h_idle,
+            r_idle=r_idle,
+        )
+
+    def _step(self, ep, s):
+        decide = (s.h_act == task.H_NONE) & ~s.h_waiting
+        return jax.lax.cond(decide, self._human_decides, self._next_event, ep, s)
+
+    def _advance_one(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
+        def cond(s):
+            return (s.status == task.RUNNING) & (s.r_phase != R_NEEDS_PLAN)
+
+        return jax.lax.while_loop(cond, lambda s: self._step(ep, s), s)
+
+    # ------------------------------------------------------------ host view
+    def beliefs_used(self, view) -> tuple[np.ndarray, np.ndarray]:
+        """(p_f, p_e) the planner uses, computed on the host in float64."""
+        grid_f = np.asarray(self.est.grid_f, np.float64)
+        grid_e = np.asarray(self.est.grid_e, np.float64)
+        p_f = np.asarray(view.b_f, np.float64) @ grid_f
+        p_e = np.asarray(view.b_e, np.float64) @ grid_e
+        adaptive = np.asarray(view.adaptive)
+        return (
+            np.where(adaptive, p_f, np.asarray(view.fixed_p_f, np.float64)),
+            np.where(adaptive, p_e, np.asarray(view.fixed_p_e, np.float64)),
+        )
+
+    def _view(self, ep: EpisodeParams, s: EpisodeState) -> DecisionView:
+        hs = self._human_busy_spot(s)
+        remaining = jnp.where(s.h_act != task.H_NONE, jnp.maximum(s.h_end - s.t, 0.0), 0.0)
+        return DecisionView(
+            pending=(s.status == task.RUNNING) & (s.r_phase == R_NEEDS_PLAN),
+            spot_state=s.spot_state,
+            human_spot=hs,
+            human_remaining=remaining,
+            robot_can=s.robot_stock[self.colors] > 0,
+            human_can=s.human_stock[self.colors] > 0,
+            b_f=s.belief.b_f,
+            b_e=s.belief.b_e,
+            adaptive=ep.adaptive,
+            fixed_p_f=ep.fixed_p_f,
+            fixed_p_e=ep.fixed_p_e,
+        )
+
+    # ------------------------------------------------------------ write-back
+    def _apply_plan(self, ep, s, has, reject, assign, action, spot, p_f, p_e):
+        """Apply one plan (R6s, R2s, then the first physical action) to a pending episode.
+
+        ``p_f``, ``p_e`` are the beliefs the planner used, kept in the trajectory.
+        """
+        key, k_dur = jax.random.split(s.key)
+        idx = jnp.arange(task.N_SPOTS)
+        reject = has & reject & (s.spot_state == task.ASSIGNED_ROBOT_WRONG)
+        assign = has & assign & (s.spot_block < 0)
+        state = jnp.where(reject, task.INITIAL, s.spot_state)
+        state = jnp.where(assign, task.ASSIGNED_HUMAN, state)
+        action = jnp.where(has, action, task.R_NONE)
+        sp = jnp.maximum(spot, 0)
+        physical = action != task.R_NONE
+        n_assigned = s.n.assigned_to_human + assign.sum()
+
+        dur, sa0, sa1 = self.dyn.robot_timing(action, spot, k_dur)
+        places = (action == task.R_DO) | (action == task.R_DO_ASSIGNED)
+        # Doing a spot it had assigned to the human cancels that assignment (R5).
+        took_back = places & (s.spot_state[sp] == task.ASSIGNED_HUMAN)
+        state = jnp.where((idx == sp) & took_back, task.INITIAL, state)
+        robot_stock = s.robot_stock - jnp.where(
+            places, jax.nn.one_hot(self.colors[sp], task.N_COLORS, dtype=jnp.int32), 0
+        )
+        k = jnp.minimum(s.n.decisions, self.n_traj - 1)
+        in_range = has & (s.n.decisions < self.n_traj)
+        n = s.n._replace(
+            robot_rejects=s.n.robot_rejects + reject.sum(),
+            assigned_to_human=n_assigned,
+            human_by_robot=s.n.human_by_robot + took_back,
+            decisions=s.n.decisions + has,
+        )
+        new_phase = jnp.where(physical, R_BUSY, R_IDLE)
+        return s._replace(
+            key=jnp.where(has, key, s.key),
+            spot_state=state,
+            robot_stock=robot_stock,
+            r_phase=jnp.where(has, new_phase, s.r_phase),
+            r_act=jnp.where(has, action, s.r_act),
+            r_spot=jnp.where(has & physical, spot, s.r_spot),
+            r_end=jnp.where(has & physical, s.t + dur, s.r_end),
+            r_sa_start=jnp.where(has & physical, s.t + sa0, s.r_sa_start),
+            r_sa_end=jnp.where(has & physical, s.t + sa1, s.r_sa_end),
+            h_waiting=jnp.where(has, False, s.h_waiting),
+            n=n,
+            r_travel=s.r_travel + jnp.where(has, self.dyn.robot_travel(action, spot), 0.0),
+            traj_t=s.traj_t.at[k].set(jnp.where(in_range, s.t, s.traj_t[k])),
+            traj_pf=s.traj_pf.at[k].set(jnp.where(in_range, p_f, s.traj_pf[k])),
+            traj_pe=s.traj_pe.at[k].set(jnp.where(in_range, p_e, s.traj_pe[k])),
+            traj_assigned=s.traj_assigned.at[k].set(jnp.where(in_range, n_assigned, s.traj_assigned[k])),
+        )
+
+
+def stack_plans(plans, pending_idx: np.ndarray, batch: int, p_f: np.ndarray, p_e: np.ndarray):
+    """Dense (B, ...) arrays of the plans for the pending episodes, and the beliefs used."""
+    has = np.zeros(batch, bool)
+    reject = np.zeros((batch, task.N_SPOTS), bool)
+    assign = np.zeros((batch, task.N_SPOTS), bool)
+    action = np.zeros(batch, np.int32)
+    spot = np.full(batch, -1, np.int32)
+    for i, p in zip(pending_idx, plans):
+        has[i] = True
+        reject[i] = p.reject
+        assign[i] = p.assign
+        action[i] = p.action
+        spot[i] = p.spot
+    return has, reject, assign, action, spot, p_f.astype(np.float32), p_e.astype(np.float32)

@@ -1,0 +1,150 @@
+"""Host-side planning of one round's pending decisions.
+
+Decisions repeat across humans and cells, so the pool keeps one cache in the
+main process keyed by the planner's canonical instance key, solves each
+distinct miss once, and spreads the misses over worker processes when a
+round has many. Workers import no JAX: they are started with ``spawn`` and
+load only the planner.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+import numpy as np
+from dataclasses import replace
+
+from hrcsim import planner as planner_mod
+from hrcsim import task
+
+_WORKER_PLANNER = None
+
+
+def _worker_init(solver_cfg):
+    global _WORKER_PLANNER
+    _WORKER_PLANNER = planner_mod.Planner(solver_cfg)
+
+
+def _worker_solve(ds):
+    return [_WORKER_PLANNER.plan(d) for d in ds]
+
+
+class DecisionPool:
+    """Plans batches of decisions; counts solves, cache hits and time."""
+
+    def __init__(self, solver_cfg, planner_cfg, scenario):
+        self.solver_cfg = solver_cfg
+        self.scale = int(solver_cfg.cost_scale)
+        self.use_cache = bool(solver_cfg.cache)
+        self.min_batch = int(solver_cfg.min_batch_for_pool)
+        n = int(solver_cfg.processes)
+        self.n_procs = n if n > 0 else (os.cpu_count() or 1)
+        self.local = planner_mod.Planner(_no_cache(solver_cfg))
+        self.cache: dict[bytes, planner_mod.Plan] = {}
+        self.hits = 0
+        self.solved = 0
+        self.solve_s = 0.0
+        self.statuses: dict[str, int] = {}
+        self._executor = None
+        t_h = scenario.human_spot_time(float(planner_cfg.assumed_human_speed))
+        t_r = scenario.robot_spot_plan()
+        self.t_h = t_h.astype(float)
+        self.t_r = t_r.astype(float)
+        self.c_f, self.c_v, self.c_e = planner_mod.costs(planner_cfg, float(t_h.max()), float(t_r.max()))
+
+    def decision(self, view, i: int, p_f: float, p_e: float) -> planner_mod.Decision:
+        busy = np.zeros(task.N_SPOTS, np.int32)
+        hs = int(view.human_spot[i])
+        if hs >= 0:
+            busy[hs] = task.BUSY_HUMAN
+        return planner_mod.Decision(
+            state=np.asarray(view.spot_state[i], np.int32),
+            busy=busy,
+            human_remaining=float(view.human_remaining[i]),
+            t_h=self.t_h,
+            t_r=self.t_r,
+            robot_can=np.asarray(view.robot_can[i], bool),
+            human_can=np.asarray(view.human_can[i], bool),
+            p_f=float(p_f),
+            p_e=float(p_e),
+            c_f=self.c_f,
+            c_v=self.c_v,
+            c_e=self.c_e,
+        )
+
+    def plan(self, ds: list[planner_mod.Decision]) -> tuple[list[planner_mod.Plan], np.ndarray]:
+        """Plans in the order of ``ds``, and which came from the cache.
+
+        Each distinct instance is solved once; a plan from the cache reports
+        no solve time of its own.
+        """
+        if not self.use_cache:
+            plans = self._solve(ds)
+            self._count(plans)
+            return plans, np.zeros(len(ds), bool)
+        keys = [planner_mod.cache_key(d, self.scale) for d in ds]
+        hit = np.array([k in self.cache for k in keys], bool)
+        todo = {k: d for k, d in zip(keys, ds) if k not in self.cache}
+        fresh = {}
+        if todo:
+            plans = self._solve(list(todo.values()))
+            self._count(plans)
+            fresh = dict(zip(todo, plans))
+            self.cache.update(fresh)
+        out, seen = [], set()
+        for i, k in enumerate(keys):
+            if k in fresh and k not in seen:
+                seen.add(k)
+                out.append(fresh[k])
+            else:
+                hit[i] = True
+                out.append(replace(self.cache[k], solve_s=0.0))
+        self.hits += int(hit.sum())
+        return out, hit
+
+    def _count(self, plans):
+        self.solved += len(plans)
+        for p in plans:
+            self.solve_s += p.solve_s
+            self.statuses[p.status] = self.statuses.get(p.status, 0) + 1
+
+    def _solve(self, ds):
+        if len(ds) < self.min_batch or self.n_procs <= 1:
+            return [self.local.plan(d) for d in ds]
+        ex = self._pool()
+        chunks = np.array_split(np.arange(len(ds)), self.n_procs * 4)
+        futs = [ex.submit(_worker_solve, [ds[i] for i in c]) for c in chunks if len(c)]
+        out = []
+        for f in futs:
+            out.extend(f.result())
+        return out
+
+    def _pool(self):
+        if self._executor is None:
+            self._executor = ProcessPoolExecutor(
+                max_workers=self.n_procs,
+                mp_context=get_context("spawn"),
+                initializer=_worker_init,
+                initargs=(_no_cache(self.solver_cfg),),
+            )
+        return self._executor
+
+    def close(self):
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+
+def _no_cache(solver_cfg):
+    """The per-process planners leave caching to the pool."""
+    from dataclasses import is_dataclass
+
+    if is_dataclass(solver_cfg):
+        return replace(solver_cfg, cache=False)
+    from omegaconf import OmegaConf
+
+    c = OmegaConf.to_object(solver_cfg) if OmegaConf.is_config(solver_cfg) else solver_cfg
+    return replace(c, cache=False)

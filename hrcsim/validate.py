@@ -1,0 +1,135 @@
+"""Checks of a composed config before any work starts.
+
+Each failure names the key, the value and what is allowed, and all failures
+are reported together. The CLI turns a ``ConfigError`` into a message and a
+non-zero exit code, without a traceback.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hrcsim import scenario as scenario_mod
+from hrcsim import task
+
+PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
+DYNAMICS = ("event",)
+ROBOT_DURATIONS = ("nominal", "measured")
+
+
+class ConfigError(ValueError):
+    """A config value outside what the model allows."""
+
+
+def _prob(errors, key, v, allow_none=False):
+    if v is None and allow_none:
+        return
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not (0.0 <= float(v) <= 1.0) or math.isnan(v):
+        errors.append(f"{key}={v!r}: must be a probability in [0, 1]")
+
+
+def _positive(errors, key, v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not float(v) > 0 or not math.isfinite(v):
+        errors.append(f"{key}={v!r}: must be a positive finite number")
+
+
+def _nonneg(errors, key, v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not float(v) >= 0 or not math.isfinite(v):
+        errors.append(f"{key}={v!r}: must be a finite number >= 0")
+
+
+def _int_at_least(errors, key, v, lo):
+    if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+        errors.append(f"{key}={v!r}: must be an integer >= {lo}")
+
+
+def check(cfg) -> None:
+    """Raise ``ConfigError`` listing every invalid value of a run config."""
+    e: list[str] = []
+    h = cfg.human
+    for k in ("p_follow", "p_error", "p_reject", "p_self_correct"):
+        _prob(e, f"human.{k}", getattr(h, k))
+    _positive(e, "human.speed", h.speed)
+    _positive(e, "human.close_weight", h.close_weight)
+    _positive(e, "human.far_weight", h.far_weight)
+    _nonneg(e, "human.assign_time_s", h.assign_time_s)
+    _nonneg(e, "human.reject_time_s", h.reject_time_s)
+    if len(h.assign_poly) != 3:
+        e.append(f"human.assign_poly={list(h.assign_poly)!r}: must hold 3 coefficients (a p^2 + b p + c)")
+    _prob(e, "human.drift.at_fraction", h.drift.at_fraction, allow_none=True)
+    _prob(e, "human.drift.p_follow", h.drift.p_follow, allow_none=True)
+    _prob(e, "human.drift.p_error", h.drift.p_error, allow_none=True)
+
+    s = cfg.scenario
+    try:
+        patterns = scenario_mod.load_patterns(s.patterns_file)
+    except (OSError, ValueError, KeyError) as exc:
+        e.append(f"scenario.patterns_file={s.patterns_file!r}: cannot be read as a patterns file ({exc})")
+        patterns = {}
+    if patterns and s.pattern not in patterns:
+        e.append(f"scenario.pattern={s.pattern!r}: unknown pattern; allowed: {sorted(patterns)}")
+    for k, v in dict(s.human_trip_m).items():
+        _positive(e, f"scenario.human_trip_m.{k}", v)
+    for k, v in dict(s.robot_trip_m).items():
+        _positive(e, f"scenario.robot_trip_m.{k}", v)
+    _nonneg(e, "scenario.d_handle_m", s.d_handle_m)
+    _int_at_least(e, "scenario.human_stock", s.human_stock, 0)
+    _int_at_least(e, "scenario.robot_stock", s.robot_stock, 0)
+    if patterns and s.pattern in patterns and isinstance(s.human_stock, int) and isinstance(s.robot_stock, int):
+        need = {c: patterns[s.pattern].count(c) for c in task.COLORS}
+        for c, k in need.items():
+            if s.human_stock + s.robot_stock < k:
+                e.append(
+                    f"scenario.human_stock + scenario.robot_stock = {s.human_stock + s.robot_stock}: "
+                    f"pattern {s.pattern} needs {k} {c} blocks; the task cannot be completed"
+                )
+
+    r = cfg.robot
+    if r.durations not in ROBOT_DURATIONS:
+        e.append(f"robot.durations={r.durations!r}: allowed: {list(ROBOT_DURATIONS)}")
+    for k, v in dict(r.nominal_s).items():
+        _positive(e, f"robot.nominal_s.{k}", v)
+    for k, v in dict(r.measured_s).items():
+        _positive(e, f"robot.measured_s.{k}", v)
+    _nonneg(e, "robot.sa_dwell_s", r.sa_dwell_s)
+
+    est = cfg.estimator
+    _int_at_least(e, "estimator.grid_f", est.grid_f, 2)
+    _int_at_least(e, "estimator.grid_e", est.grid_e, 2)
+    _int_at_least(e, "estimator.window", est.window, 1)
+    _prob(e, "estimator.prior_f", est.prior_f)
+    _prob(e, "estimator.prior_e", est.prior_e)
+    _prob(e, "estimator.empty_lead", est.empty_lead)
+    _positive(e, "estimator.lead_weight", est.lead_weight)
+    if not (isinstance(est.eps, (int, float)) and 0 < est.eps < 1):
+        e.append(f"estimator.eps={est.eps!r}: must be in (0, 1)")
+    _positive(e, "estimator.sn_scale", est.sn_scale)
+
+    p = cfg.planner
+    if p.name not in PLANNERS:
+        e.append(f"planner.name={p.name!r}: allowed: {list(PLANNERS)}")
+    _prob(e, "planner.fixed_p_f", p.fixed_p_f)
+    _prob(e, "planner.fixed_p_e", p.fixed_p_e)
+    _positive(e, "planner.assumed_human_speed", p.assumed_human_speed)
+    _nonneg(e, "planner.cf_factor", p.cf_factor)
+    _nonneg(e, "planner.ce_factor", p.ce_factor)
+
+    sv = cfg.solver
+    _positive(e, "solver.time_limit_s", sv.time_limit_s)
+    _int_at_least(e, "solver.num_search_workers", sv.num_search_workers, 1)
+    _int_at_least(e, "solver.cost_scale", sv.cost_scale, 1)
+    _int_at_least(e, "solver.max_retries", sv.max_retries, 0)
+    _int_at_least(e, "solver.processes", sv.processes, 0)
+
+    if cfg.dynamics.name not in DYNAMICS:
+        e.append(f"dynamics.name={cfg.dynamics.name!r}: allowed: {list(DYNAMICS)}")
+    _nonneg(e, "dynamics.duration_noise", cfg.dynamics.duration_noise)
+
+    _positive(e, "episode.timeout_s", cfg.episode.timeout_s)
+    _int_at_least(e, "episode.max_decisions", cfg.episode.max_decisions, 1)
+    _int_at_least(e, "episode.max_events", cfg.episode.max_events, 1)
+    _int_at_least(e, "n_humans", cfg.n_humans, 1)
+    _int_at_least(e, "batch_size", cfg.batch_size, 1)
+    _int_at_least(e, "seed", cfg.seed, 0)
+    if e:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(e))

@@ -1,0 +1,22 @@
+"""Shared test helpers: configs composed through Hydra from the real ``conf/``."""
+
+from __future__ import annotations
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from hrcsim import cli, config
+
+
+def compose_cfg(*overrides: str):
+    """A typed run config from ``conf/`` with Hydra overrides."""
+    config.register()
+    with initialize_config_dir(config_dir=cli.conf_dir(), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    return OmegaConf.to_object(cfg)
+
+
+@pytest.fixture
+def cfg_factory():
+    return compose_cfg

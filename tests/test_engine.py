@@ -1,0 +1,91 @@
+"""End-to-end episodes on event dynamics: completion, conservation, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import compose_cfg
+from hrcsim import population, simulate, task
+
+TIMING_COLUMNS = ["solve_s", "cache_hits"]
+BLOCKS_PER_COLOR = None  # set from the scenario config in each test
+
+
+def _run(n, *overrides, cells=None):
+    cfg = compose_cfg("solver.processes=1", *overrides)
+    if cells is None:
+        cells = [population.cell_from_config(cfg.human, cfg.planner)]
+    return cfg, simulate.simulate(cfg, cells, n)
+
+
+def _check_conservation(cfg, df):
+    total = cfg.scenario.human_stock + cfg.scenario.robot_stock
+    colors = np.asarray(__import__("hrcsim.scenario", fromlist=["x"]).load_patterns()[cfg.scenario.pattern])
+    for c, name in enumerate(task.COLORS):
+        on_spots = np.where(df.status == "done", (colors == name).sum(), np.nan)
+        left = df[f"stock_human_{name}"] + df[f"stock_robot_{name}"]
+        done = df.status == "done"
+        # Every block is on a table or on a spot: nothing is created or lost.
+        assert (left[done] + on_spots[done] == total).all(), name
+
+
+def test_small_batch_completes_and_conserves_blocks():
+    cfg, r = _run(24, "human.p_follow=0.3", "human.p_error=0.4")
+    df = r.episodes
+    assert len(df) == 24
+    assert set(df.status) == {"done"}
+    assert (df.n_correct_spots == task.N_SPOTS).all()
+    _check_conservation(cfg, df)
+    # Each spot is placed correctly exactly once at the end: human + robot correct placements
+    # minus blocks later removed (none: a correct block is never removed by the model) = 20.
+    placed = sum(df[f"n_{a}_{c}"] for a in ("human", "robot") for c in task.COLORS)
+    assert (placed == task.N_SPOTS).all()
+    # Every wrong placement was corrected by someone.
+    assert (df.n_wrong_placements == df.n_robot_returns + df.n_human_returns).all()
+    # Every wrong assignment was rejected.
+    assert (df.n_wrong_assignments == df.n_robot_rejects).all()
+    assert (df.makespan > 0).all()
+
+
+def test_same_seed_identical_and_batch_size_independent():
+    cells = None
+    cfg, a = _run(12, "human.p_follow=0.6", "human.p_error=0.4", "seed=3")
+    _, b = _run(12, "human.p_follow=0.6", "human.p_error=0.4", "seed=3")
+    _, c = _run(12, "human.p_follow=0.6", "human.p_error=0.4", "seed=3", "batch_size=5")
+    _, d = _run(12, "human.p_follow=0.6", "human.p_error=0.4", "seed=4")
+    cols = [k for k in a.episodes.columns if k not in TIMING_COLUMNS]
+    assert a.episodes[cols].equals(b.episodes[cols])
+    assert a.episodes[cols].equals(c.episodes[cols])
+    assert not a.episodes[cols].equals(d.episodes[cols])
+    assert a.trajectories.equals(c.trajectories)
+
+
+def test_nonadaptive_planner_keeps_its_beliefs():
+    _, r = _run(6, "planner=nonadaptive_e035", "human.p_follow=0.3", "human.p_error=0.8")
+    tr = r.trajectories
+    assert np.allclose(tr.p_f, 1.0) and np.allclose(tr.p_e, 0.35)
+    assert set(r.episodes.status) == {"done"}
+
+
+def test_adaptive_beliefs_move_toward_the_human():
+    cells = [
+        population.Cell(p_follow=pf, p_error=pe, planner="adaptive", adaptive=True, fixed_p_f=1.0, fixed_p_e=0.0)
+        for pf, pe in [(0.9, 0.1), (0.3, 0.8)]
+    ]
+    _, r = _run(16, cells=cells)
+    df = r.episodes
+    follower = df[df.p_follow == 0.9]
+    leader = df[df.p_follow == 0.3]
+    assert follower.final_p_f.mean() > leader.final_p_f.mean()
+    assert leader.final_p_e.mean() > follower.final_p_e.mean()
+
+
+@pytest.mark.slow
+def test_thousand_humans_all_done():
+    cfg, r = _run(1000, "human.p_follow=0.6", "human.p_error=0.4", "solver.processes=2")
+    df = r.episodes
+    assert len(df) == 1000
+    assert (df.status == "done").all()
+    assert (df.n_correct_spots == task.N_SPOTS).all()
+    _check_conservation(cfg, df)
