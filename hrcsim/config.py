@@ -108,7 +108,8 @@ class PlannerConfig:
 class SolverConfig:
     """CP-SAT settings and the host-side decision pool."""
 
-    time_limit_s: float = 2.0
+    time_limit_s: float = 2.0  # wall-clock backstop per solve
+    deterministic_limit: float = 1.0  # per-solve limit in CP-SAT deterministic time: repeats exactly
     seed: int = 0
     num_search_workers: int = 1
     cost_scale: int = 100  # costs and durations are integers in units of 1/cost_scale s

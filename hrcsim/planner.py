@@ -100,6 +100,7 @@ class SolveParams:
     seed: int = 0
     num_workers: int = 1
     presolve: bool = False  # off: about a third faster on these small models, same optima
+    deterministic_limit: float = 0.0  # CP-SAT deterministic time units; 0 = none (reproducible limit)
 
 
 @dataclass(frozen=True)
@@ -208,6 +209,8 @@ def _solver(params: SolveParams, linearization_level: Optional[int] = None) -> c
     s.parameters.max_time_in_seconds = float(params.time_limit_s)
     s.parameters.random_seed = int(params.seed)
     s.parameters.num_workers = int(params.num_workers)
+    if params.deterministic_limit > 0:
+        s.parameters.max_deterministic_time = float(params.deterministic_limit)
     s.parameters.cp_model_presolve = bool(params.presolve)
     if linearization_level is not None:
         s.parameters.linearization_level = int(linearization_level)
@@ -477,6 +480,7 @@ class Planner:
             time_limit_s=float(solver_cfg.time_limit_s),
             seed=int(solver_cfg.seed),
             num_workers=int(solver_cfg.num_search_workers),
+            deterministic_limit=float(getattr(solver_cfg, "deterministic_limit", 0.0)),
         )
         self.max_retries = int(solver_cfg.max_retries)
         self.use_cache = bool(solver_cfg.cache)
