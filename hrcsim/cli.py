@@ -3,6 +3,7 @@
     hrcsim run [overrides]       one scenario cell, N humans, summary + Parquet
     hrcsim study [overrides]     the 9 human cells x 3 planners, printed tables
     hrcsim offline [overrides]   makespan-optimal allocation, as JSON
+    hrcsim replay data=PATH out=PATH   real study sessions through the estimator
 
 ``run`` and ``study`` are Hydra applications (``--help``, ``-m``, ``--cfg``
 work as usual); ``offline`` composes the same config without a run folder.
@@ -161,6 +162,16 @@ def cmd_offline(args: list[str]) -> int:
     return 0
 
 
+def cmd_replay(args: list[str]) -> int:
+    from hrcsim import replay, study_data
+
+    try:
+        replay.main_replay(args)
+    except (ValueError, study_data.StudyDataError, FileNotFoundError) as exc:
+        _fail(str(exc))
+    return 0
+
+
 def _hydra_app(fn):
     import hydra
 
@@ -178,9 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     config.register()
     if sub == "offline":
         return cmd_offline(rest)
+    if sub == "replay":
+        return cmd_replay(rest)
     apps = {"run": task_run, "study": task_study}
     if sub not in apps:
-        _fail(f"unknown command {sub!r}; commands: offline, {', '.join(apps)}")
+        _fail(f"unknown command {sub!r}; commands: offline, replay, {', '.join(apps)}")
     sys.argv = [f"hrcsim {sub}"] + rest
     _hydra_app(apps[sub])()
     return 0
