@@ -6,6 +6,7 @@ defaults:
   - planner: adaptive
   - dynamics: event
   - solver: cpsat
+  - population: cell
   - _self_
 
 n_humans: 200

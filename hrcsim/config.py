@@ -135,6 +135,15 @@ class EpisodeConfig:
 
 
 @dataclass
+class PopulationConfig:
+    """Where the humans come from: one behaviour (``cell``) or fitted to the real study (``study``)."""
+
+    kind: str = "cell"  # cell | study
+    data: str = ""  # study folder for kind=study; empty: $HRCSIM_STUDY_DIR or ../shared/study/dev
+    patterns: list = field(default_factory=lambda: ["B", "C", "D"])
+
+
+@dataclass
 class StudyConfig:
     """The grid of the paper's simulation study (SPEC §10)."""
 
@@ -156,6 +165,7 @@ class RunConfig:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     study: StudyConfig = field(default_factory=StudyConfig)
+    population: PopulationConfig = field(default_factory=PopulationConfig)
     n_humans: int = 200
     seed: int = 0
     batch_size: int = 4096  # episodes advanced together; results do not depend on it

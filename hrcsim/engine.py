@@ -207,7 +207,7 @@ class Engine:
         available = self._available(s)
         idx = jnp.arange(task.N_SPOTS)
         misplaced_free = (s.spot_state == task.MISPLACED) & (idx != self._robot_busy_spot(s))
-        ch = human.decide(self.consts, p_follow, p_error, k_choice, s.spot_state, available, s.human_stock, misplaced_free)
+        ch = human.decide(self.consts, p_follow, p_error, hp.p_assign, k_choice, s.spot_state, available, s.human_stock, misplaced_free)
         act, spot = ch.act, ch.spot
         sp = jnp.maximum(spot, 0)
         color = jnp.where(act == task.H_RETURN, s.spot_block[sp], ch.color)

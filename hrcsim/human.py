@@ -24,6 +24,7 @@ class HumanParams(NamedTuple):
     drift_at: jax.Array  # fraction of spots placed correctly when the drift happens; > 1 = never
     p_follow_after: jax.Array
     p_error_after: jax.Array
+    p_assign: jax.Array  # chance that an own move is an assignment; NaN = g(p_follow)
 
 
 class HumanConstants(NamedTuple):
@@ -66,6 +67,7 @@ def decide(
     consts: HumanConstants,
     p_follow,
     p_error,
+    p_assign,
     key,
     spot_state,
     available,
@@ -76,7 +78,8 @@ def decide(
 
     ``available`` marks spots that are empty, not being worked on and whose
     predecessor holds a block; ``misplaced_free`` marks wrong blocks nobody is
-    removing. Order of the draws: follow, reject, self-correct, assign, pick,
+    removing. ``p_assign`` (NaN: g(p_follow)) is the chance that an own move
+    is an assignment to the robot. Order of the draws: follow, reject, self-correct, assign, pick,
     error color.
     """
     k_follow, k_reject, k_self, k_assign, k_pick, k_err, k_wrong = jax.random.split(key, 7)
@@ -104,7 +107,8 @@ def decide(
     )
     own_move = leader & ~reject & ~self_correct & has_own
     forced_self = (n_own == 1) & ~has_assigned
-    wants_assign = ~forced_self & (jax.random.uniform(k_assign) < assign_probability(consts.assign_poly, p_follow))
+    p_own_assign = jnp.where(jnp.isnan(p_assign), assign_probability(consts.assign_poly, p_follow), p_assign)
+    wants_assign = ~forced_self & (jax.random.uniform(k_assign) < p_own_assign)
     # A human out of stock for every own candidate can still assign it to the robot.
     do_assign = own_move & (wants_assign | ~own_doable.any())
     do_self = own_move & ~do_assign

@@ -33,6 +33,7 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
         "p_follow": [c.p_follow for c in cells],
         "p_error": [c.p_error for c in cells],
         "speed": [c.speed for c in cells],
+        "p_assign": [np.nan if c.p_assign is None else c.p_assign for c in cells],
         "planner": [c.planner for c in cells],
         "pattern": cfg.scenario.pattern,
         "dynamics": cfg.dynamics.name,

@@ -32,6 +32,7 @@ class Cell:
     drift_at: float | None = None
     p_follow_after: float | None = None
     p_error_after: float | None = None
+    p_assign: float | None = None  # None: g(p_follow)
 
 
 def cell_from_config(human_cfg, planner_cfg) -> Cell:
@@ -68,6 +69,11 @@ def episodes(cells: list[Cell], n: int) -> EpisodeTable:
     return EpisodeTable(cell=cell, index=index, cells=tuple(cells))
 
 
+def individuals(cells: list[Cell]) -> EpisodeTable:
+    """One episode per cell (a population of distinct humans), each its own PRNG stream."""
+    return EpisodeTable(cell=np.arange(len(cells)), index=np.arange(len(cells)), cells=tuple(cells))
+
+
 def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodeParams:
     """Batched episode parameters for the given rows of the table."""
     cs = [table.cells[c] for c in table.cell[rows]]
@@ -84,6 +90,7 @@ def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodePa
         drift_at=col("drift_at", NEVER),
         p_follow_after=jnp.where(jnp.isnan(col("p_follow_after", np.nan)), p_follow, col("p_follow_after", np.nan)),
         p_error_after=jnp.where(jnp.isnan(col("p_error_after", np.nan)), p_error, col("p_error_after", np.nan)),
+        p_assign=col("p_assign", np.nan),
     )
     base = jax.random.PRNGKey(seed)
     keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(table.index[rows], jnp.uint32))

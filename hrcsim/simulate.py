@@ -70,11 +70,12 @@ def _timed(fn, *args):
     return out, time.perf_counter() - t0
 
 
-def simulate(cfg, cells: list[population.Cell], n: int, progress=None) -> RunResult:
-    """Every episode of ``n`` humans per cell, to its end."""
+def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=None, table=None) -> RunResult:
+    """Every episode of ``n`` humans per cell (or of a given episode table), to its end."""
     t_start = time.perf_counter()
     scen, eng, pool = build(cfg)
-    table = population.episodes(cells, n)
+    if table is None:
+        table = population.episodes(cells, n)
     total = len(table)
     batch = max(1, min(int(cfg.batch_size), total))
     timing = Timing()

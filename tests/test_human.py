@@ -25,11 +25,11 @@ def consts(**kw):
     return human.HumanConstants(**base)
 
 
-def sample(c, p_follow, p_error, state, available, stock=None, misplaced=None):
+def sample(c, p_follow, p_error, state, available, stock=None, misplaced=None, p_assign=float("nan")):
     stock = jnp.full(task.N_COLORS, 10) if stock is None else stock
     misplaced = jnp.zeros(task.N_SPOTS, bool) if misplaced is None else misplaced
     keys = jax.random.split(jax.random.PRNGKey(0), N)
-    f = jax.jit(jax.vmap(lambda k: human.decide(c, p_follow, p_error, k, state, available, stock, misplaced)))
+    f = jax.jit(jax.vmap(lambda k: human.decide(c, p_follow, p_error, p_assign, k, state, available, stock, misplaced)))
     return jax.tree.map(np.asarray, f(keys))
 
 
@@ -100,3 +100,10 @@ def test_reject_only_when_leading(p_reject):
     rej = (ch.act == task.H_REJECT).mean()
     assert abs(rej - 0.8 * p_reject) < 0.015
     assert (ch.spot[ch.act == task.H_REJECT] == 0).all()
+
+
+def test_fitted_assignment_rate_replaces_g():
+    state = jnp.full(task.N_SPOTS, task.INITIAL)
+    avail = first_spots(0, 5, 10, 15)
+    ch = sample(consts(), 0.9, 0.0, state, avail, p_assign=0.45)
+    assert abs((ch.act == task.H_ASSIGN).mean() - 0.45) < 0.015
