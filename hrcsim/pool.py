@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
 import numpy as np
@@ -21,6 +22,8 @@ from hrcsim import planner as planner_mod
 from hrcsim import task
 
 _WORKER_PLANNER = None
+CHUNKS_PER_PROCESS = 4  # several chunks per worker balance uneven solve times
+MAX_POOL_RESTARTS = 3  # then the remaining decisions are solved in the main process
 
 
 def _worker_init(solver_cfg):
@@ -28,7 +31,16 @@ def _worker_init(solver_cfg):
     _WORKER_PLANNER = planner_mod.Planner(solver_cfg)
 
 
-def _worker_solve(ds):
+def _worker_solve(ds, crash_marker=None):
+    """Solve a chunk. ``crash_marker`` injects a fault: the first worker to see it dies."""
+    if crash_marker is not None:
+        try:
+            fd = os.open(crash_marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            pass
+        else:
+            os.close(fd)
+            os._exit(1)
     return [_WORKER_PLANNER.plan(d) for d in ds]
 
 
@@ -49,6 +61,8 @@ class DecisionPool:
         self.solve_s = 0.0
         self.statuses: dict[str, int] = {}
         self._executor = None
+        self.crash_marker = None  # tests set a path here to kill one worker
+        self.worker_restarts = 0
         t_h = scenario.human_spot_time(float(planner_cfg.assumed_human_speed))
         t_r = scenario.robot_spot_plan()
         self.t_h = t_h.astype(float)
@@ -114,13 +128,29 @@ class DecisionPool:
     def _solve(self, ds):
         if len(ds) < self.min_batch or self.n_procs <= 1:
             return [self.local.plan(d) for d in ds]
-        ex = self._pool()
-        chunks = np.array_split(np.arange(len(ds)), self.n_procs * 4)
-        futs = [ex.submit(_worker_solve, [ds[i] for i in c]) for c in chunks if len(c)]
-        out = []
-        for f in futs:
-            out.extend(f.result())
-        return out
+        chunks = [c for c in np.array_split(np.arange(len(ds)), self.n_procs * CHUNKS_PER_PROCESS) if len(c)]
+        done: dict[int, list] = {}
+        for _ in range(MAX_POOL_RESTARTS + 1):
+            ex = self._pool()
+            futs = {
+                k: ex.submit(_worker_solve, [ds[i] for i in c], self.crash_marker)
+                for k, c in enumerate(chunks)
+                if k not in done
+            }
+            try:
+                for k, f in futs.items():
+                    done[k] = f.result()
+            except BrokenProcessPool:
+                # A worker died: start a fresh pool and re-solve the chunks not yet back.
+                self.worker_restarts += 1
+                self._executor.shutdown(wait=False, cancel_futures=True)
+                self._executor = None
+                continue
+            break
+        for k, c in enumerate(chunks):
+            if k not in done:
+                done[k] = [self.local.plan(ds[i]) for i in c]
+        return [p for k in range(len(chunks)) for p in done[k]]
 
     def _pool(self):
         if self._executor is None:

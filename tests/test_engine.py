@@ -89,3 +89,12 @@ def test_thousand_humans_all_done():
     assert (df.status == "done").all()
     assert (df.n_correct_spots == task.N_SPOTS).all()
     _check_conservation(cfg, df)
+
+
+def test_worker_process_count_does_not_change_results():
+    _, a = _run(10, "human.p_follow=0.3", "human.p_error=0.8", "seed=5")
+    _, b = _run(10, "human.p_follow=0.3", "human.p_error=0.8", "seed=5", "solver.processes=2",
+                "solver.min_batch_for_pool=1")
+    cols = [k for k in a.episodes.columns if k not in TIMING_COLUMNS]
+    assert a.episodes[cols].equals(b.episodes[cols])
+    assert a.trajectories.equals(b.trajectories)

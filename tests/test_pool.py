@@ -1,0 +1,63 @@
+"""The decision pool: cache, worker processes, and a worker that dies."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conftest import compose_cfg
+from hrcsim import planner, pool, scenario, task
+
+
+def _decisions(n, seed=0):
+    """Random mid-episode decisions of pattern B."""
+    cfg = compose_cfg("solver.processes=2", "solver.min_batch_for_pool=1")
+    scen = scenario.build(cfg.scenario, cfg.robot)
+    p = pool.DecisionPool(cfg.solver, cfg.planner, scen)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        state = np.full(task.N_SPOTS, task.INITIAL)
+        for ws in range(task.N_WORKSPACES):
+            k = rng.integers(0, task.SPOTS_PER_WORKSPACE + 1)
+            state[ws * 5 : ws * 5 + k] = task.PLACED_CORRECT
+        busy = np.zeros(task.N_SPOTS, np.int32)
+        out.append(
+            planner.Decision(
+                state=state, busy=busy, human_remaining=0.0, t_h=p.t_h, t_r=p.t_r,
+                robot_can=np.ones(task.N_SPOTS, bool), human_can=np.ones(task.N_SPOTS, bool),
+                p_f=float(rng.uniform()), p_e=float(rng.uniform()), c_f=p.c_f, c_v=p.c_v, c_e=p.c_e,
+            )
+        )
+    return cfg, p, out
+
+
+def _same(a, b):
+    return all(
+        (x.action, x.spot, x.status) == (y.action, y.spot, y.status)
+        and np.array_equal(x.assign, y.assign) and np.array_equal(x.reject, y.reject)
+        for x, y in zip(a, b)
+    )
+
+
+def test_processes_give_the_same_plans_as_in_process_and_cache_dedupes():
+    cfg, p, ds = _decisions(40)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    try:
+        plans, hit = p.plan(ds + ds[:10])
+    finally:
+        p.close()
+    assert _same(plans[:40], local)
+    assert hit[40:].all() and p.solved == len({planner.cache_key(d, p.scale) for d in ds})
+
+
+def test_a_dead_worker_is_replaced_and_its_decisions_resolved(tmp_path):
+    cfg, p, ds = _decisions(24, seed=1)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    p.crash_marker = str(tmp_path / "crash-once")
+    try:
+        plans, _ = p.plan(ds)
+    finally:
+        p.close()
+    assert (tmp_path / "crash-once").exists()  # the fault really happened
+    assert p.worker_restarts >= 1
+    assert len(plans) == len(ds) and _same(plans, local)
