@@ -1,0 +1,133 @@
+"""Config validation: every bad value is refused with its key, good ones pass (SPEC §7 reliability)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import compose_cfg
+from hrcsim import planner, task, validate
+
+BASE = compose_cfg()
+
+PROB_KEYS = [
+    ("human", "p_follow"), ("human", "p_error"), ("human", "p_reject"), ("human", "p_self_correct"),
+    ("planner", "fixed_p_f"), ("planner", "fixed_p_e"), ("estimator", "prior_f"), ("estimator", "prior_e"),
+]
+POSITIVE_KEYS = [("human", "speed"), ("solver", "time_limit_s"), ("episode", "timeout_s"), ("planner", "assumed_human_speed")]
+
+
+def _with(cfg, section, key, value):
+    sec = dataclasses.replace(getattr(cfg, section), **{key: value})
+    return dataclasses.replace(cfg, **{section: sec})
+
+
+def test_defaults_are_valid():
+    validate.check(BASE)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    which=st.sampled_from(PROB_KEYS),
+    value=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5)),
+)
+def test_probabilities(which, value):
+    section, key = which
+    cfg = _with(BASE, section, key, value)
+    ok = isinstance(value, (int, float)) and not (isinstance(value, float) and math.isnan(value)) and 0 <= value <= 1
+    if ok:
+        validate.check(cfg)
+    else:
+        with pytest.raises(validate.ConfigError) as e:
+            validate.check(cfg)
+        assert f"{section}.{key}=" in str(e.value) and "[0, 1]" in str(e.value)
+
+
+@settings(max_examples=100, deadline=None)
+@given(which=st.sampled_from(POSITIVE_KEYS), value=st.floats(allow_nan=True, allow_infinity=True))
+def test_positive_numbers(which, value):
+    section, key = which
+    cfg = _with(BASE, section, key, value)
+    if math.isfinite(value) and value > 0:
+        validate.check(cfg)
+    else:
+        with pytest.raises(validate.ConfigError, match=f"{section}.{key}="):
+            validate.check(cfg)
+
+
+@pytest.mark.parametrize(
+    "section,key,value,words",
+    [
+        ("estimator", "grid_f", 1, ">= 2"),
+        ("estimator", "grid_e", 0, ">= 2"),
+        ("scenario", "pattern", "Z", "allowed"),
+        ("robot", "durations", "fast", "nominal"),
+        ("planner", "name", "random", "adaptive"),
+        ("dynamics", "name", "warp", "event"),
+    ],
+)
+def test_named_refusals(section, key, value, words):
+    with pytest.raises(validate.ConfigError) as e:
+        validate.check(_with(BASE, section, key, value))
+    assert f"{section}.{key}=" in str(e.value) and words in str(e.value)
+
+
+def test_run_size_and_stocks():
+    with pytest.raises(validate.ConfigError, match="n_humans=0"):
+        validate.check(dataclasses.replace(BASE, n_humans=0))
+    cfg = _with(_with(BASE, "scenario", "human_stock", 2), "scenario", "robot_stock", 2)
+    with pytest.raises(validate.ConfigError, match="cannot be completed"):
+        validate.check(cfg)
+
+
+def test_every_error_is_reported_at_once():
+    cfg = _with(_with(BASE, "human", "p_follow", 2.0), "human", "speed", -1.0)
+    with pytest.raises(validate.ConfigError) as e:
+        validate.check(cfg)
+    assert "human.p_follow=" in str(e.value) and "human.speed=" in str(e.value)
+
+
+# Random decision instances: whatever the state, the planner returns a valid plan.
+T_H = np.array([10.8, 10.8, 19.2, 19.2] * 5)
+T_R = np.array([55.0, 75.0, 55.0, 75.0] * 5)
+SOLVER = BASE.solver
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    states=st.lists(st.integers(0, 5), min_size=task.N_SPOTS, max_size=task.N_SPOTS),
+    busy=st.integers(-1, task.N_SPOTS - 1),
+    remaining=st.floats(0, 100),
+    p=st.tuples(st.floats(0, 1), st.floats(0, 1)),
+    robot_can=st.lists(st.booleans(), min_size=task.N_SPOTS, max_size=task.N_SPOTS),
+    human_can=st.lists(st.booleans(), min_size=task.N_SPOTS, max_size=task.N_SPOTS),
+)
+def test_planner_never_crashes_and_acts_validly(states, busy, remaining, p, robot_can, human_can):
+    state = np.asarray(states)
+    b = np.zeros(task.N_SPOTS, np.int32)
+    if busy >= 0 and state[busy] in (task.INITIAL, task.ASSIGNED_HUMAN):
+        b[busy] = task.BUSY_HUMAN
+    d = planner.Decision(
+        state=state, busy=b, human_remaining=remaining if b.any() else 0.0, t_h=T_H, t_r=T_R,
+        robot_can=np.asarray(robot_can), human_can=np.asarray(human_can), p_f=p[0], p_e=p[1],
+        c_f=141.3, c_v=141.3, c_e=282.6,
+    )
+    plan = planner.Planner(SOLVER).plan(d)
+    assert plan.status in ("optimal", "feasible", "fallback", "idle")
+    assert (plan.reject == (state == task.ASSIGNED_ROBOT_WRONG)).all()
+    if plan.action != task.R_NONE:
+        s = plan.spot
+        assert 0 <= s < task.N_SPOTS and b[s] == task.BUSY_NONE
+        if plan.action == task.R_RETURN:
+            assert state[s] == task.MISPLACED
+        else:
+            assert state[s] in (task.INITIAL, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT, task.ASSIGNED_ROBOT_WRONG)
+            assert robot_can[s]
+            pred = task.predecessor()[s]
+            assert pred < 0 or state[pred] == task.PLACED_CORRECT  # precedence holds at start
+    assert not (plan.assign & (state == task.PLACED_CORRECT)).any()
