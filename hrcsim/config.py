@@ -132,6 +132,7 @@ class EpisodeConfig:
     timeout_s: float = 3 * 3600.0
     max_decisions: int = 128  # length of the per-episode belief trajectory record
     max_events: int = 4096  # safety cap on events per episode before it is marked stuck
+    log_actions: int = 256  # rows of the per-episode action log (timeline, Gantt chart)
 
 
 @dataclass

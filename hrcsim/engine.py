@@ -27,6 +27,14 @@ R_IDLE = 3  # the last plan had nothing for it; re-plans when the task changes
 
 PHYSICAL_HUMAN = (task.H_DO, task.H_DO_ASSIGNED, task.H_RETURN)
 
+# Columns of the action log: one row per finished action (tablet actions included).
+LOG_COLUMNS = ("t_start", "t_end", "agent", "act", "spot", "color", "wrong", "sa_start", "sa_end")
+LOG_FIELDS = len(LOG_COLUMNS)
+AGENT_HUMAN = 0
+AGENT_ROBOT = 1
+R_ASSIGN = 2  # R2 in the log
+R_REJECT = 6  # R6 in the log
+
 
 class EpisodeParams(NamedTuple):
     """Per-episode inputs: the human and the planner variant."""
@@ -66,6 +74,7 @@ class EpisodeState(NamedTuple):
     h_color: jax.Array
     h_wrong: jax.Array
     h_end: jax.Array
+    h_start: jax.Array
     h_waiting: jax.Array
     p_follow: jax.Array  # current behaviour (after any drift)
     p_error: jax.Array
@@ -74,6 +83,7 @@ class EpisodeState(NamedTuple):
     r_act: jax.Array
     r_spot: jax.Array
     r_end: jax.Array
+    r_start: jax.Array
     r_sa_start: jax.Array
     r_sa_end: jax.Array
     belief: estimator.Belief
@@ -88,6 +98,8 @@ class EpisodeState(NamedTuple):
     traj_pf: jax.Array
     traj_pe: jax.Array
     traj_assigned: jax.Array  # cumulative R2 count after each decision
+    log: jax.Array  # (L, LOG_FIELDS) float32 action log, rows in completion order; unused rows NaN
+    n_log: jax.Array
 
 
 class DecisionView(NamedTuple):
@@ -117,6 +129,7 @@ class Engine:
         self.timeout = float(episode_cfg.timeout_s)
         self.max_events = int(episode_cfg.max_events)
         self.n_traj = int(episode_cfg.max_decisions)
+        self.n_log = int(episode_cfg.log_actions)
         self.colors = jnp.asarray(scenario.colors, jnp.int32)
         self.pred = jnp.asarray(task.predecessor(), jnp.int32)
         self.consts = human.HumanConstants(
@@ -151,6 +164,7 @@ class Engine:
             h_color=jnp.int32(-1),
             h_wrong=jnp.bool_(False),
             h_end=INF,
+            h_start=zf,
             h_waiting=jnp.bool_(False),
             p_follow=ep.human.p_follow.astype(jnp.float32),
             p_error=ep.human.p_error.astype(jnp.float32),
@@ -159,6 +173,7 @@ class Engine:
             r_act=z,
             r_spot=jnp.int32(-1),
             r_end=INF,
+            r_start=zf,
             r_sa_start=INF,
             r_sa_end=INF,
             belief=estimator.init_belief(self.est, self.window),
@@ -173,6 +188,8 @@ class Engine:
             traj_pf=jnp.full(d, jnp.nan, jnp.float32),
             traj_pe=jnp.full(d, jnp.nan, jnp.float32),
             traj_assigned=jnp.full(d, -1, jnp.int32),
+            log=jnp.full((self.n_log, LOG_FIELDS), jnp.nan, jnp.float32),
+            n_log=z,
         )
 
     # --------------------------------------------------------------- helpers
@@ -250,6 +267,7 @@ class Engine:
             h_color=color,
             h_wrong=ch.wrong,
             h_end=jnp.where(none, INF, s.t + dur),
+            h_start=s.t,
             h_waiting=none,
             p_follow=p_follow,
             p_error=p_error,
@@ -320,6 +338,10 @@ class Engine:
             robot_returns=s.n.robot_returns + r_ret,
             events=s.n.events + 1,
         )
+        h_row = _row(s.h_start, t_new, AGENT_HUMAN, s.h_act, s.h_spot, s.h_color, s.h_wrong, jnp.nan, jnp.nan)
+        r_color = jnp.where(r_ret, returned, self.colors[rs])
+        r_row = _row(s.r_start, t_new, AGENT_ROBOT, s.r_act, s.r_spot, r_color, False, s.r_sa_start, s.r_sa_end)
+        log, n_log = _log_rows(s.log, s.n_log, jnp.stack([h_row, r_row]), jnp.stack([h_done, robot_ev]))
         r_phase = jnp.where(robot_ev, R_NEEDS_PLAN, s.r_phase)
         r_phase = jnp.where(h_done & (r_phase == R_IDLE), R_NEEDS_PLAN, r_phase)
         done = (state == task.PLACED_CORRECT).all()
@@ -350,6 +372,8 @@ class Engine:
             placed=placed,
             h_idle=h_idle,
             r_idle=r_idle,
+            log=log,
+            n_log=n_log,
         )
 
     def _step(self, ep, s):
@@ -426,6 +450,21 @@ class Engine:
             decisions=s.n.decisions + has,
         )
         new_phase = jnp.where(physical, R_BUSY, R_IDLE)
+        instant = jnp.stack(
+            [
+                jnp.full(task.N_SPOTS, s.t),
+                jnp.full(task.N_SPOTS, s.t),
+                jnp.full(task.N_SPOTS, AGENT_ROBOT, jnp.float32),
+                jnp.where(reject, R_REJECT, R_ASSIGN).astype(jnp.float32),
+                idx.astype(jnp.float32),
+                self.colors.astype(jnp.float32),
+                jnp.zeros(task.N_SPOTS),
+                jnp.full(task.N_SPOTS, jnp.nan),
+                jnp.full(task.N_SPOTS, jnp.nan),
+            ],
+            axis=1,
+        )
+        log, n_log = _log_rows(s.log, s.n_log, instant, reject | assign)
         return s._replace(
             key=jnp.where(has, key, s.key),
             spot_state=state,
@@ -434,6 +473,9 @@ class Engine:
             r_act=jnp.where(has, action, s.r_act),
             r_spot=jnp.where(has & physical, spot, s.r_spot),
             r_end=jnp.where(has & physical, s.t + dur, s.r_end),
+            r_start=jnp.where(has & physical, s.t, s.r_start),
+            log=log,
+            n_log=n_log,
             r_sa_start=jnp.where(has & physical, s.t + sa0, s.r_sa_start),
             r_sa_end=jnp.where(has & physical, s.t + sa1, s.r_sa_end),
             h_waiting=jnp.where(has, False, s.h_waiting),
@@ -444,6 +486,18 @@ class Engine:
             traj_pe=s.traj_pe.at[k].set(jnp.where(in_range, p_e, s.traj_pe[k])),
             traj_assigned=s.traj_assigned.at[k].set(jnp.where(in_range, n_assigned, s.traj_assigned[k])),
         )
+
+
+def _row(*values):
+    return jnp.stack([jnp.asarray(v, jnp.float32) for v in values])
+
+
+def _log_rows(log, n_log, rows, mask):
+    """Append the masked rows to the action log (dropped once it is full)."""
+    pos = n_log + jnp.cumsum(mask) - 1
+    pos = jnp.where(mask & (pos < log.shape[0]), pos, log.shape[0])  # out of range: dropped
+    log = log.at[pos].set(rows.astype(log.dtype), mode="drop")
+    return log, n_log + mask.sum()
 
 
 def stack_plans(plans, pending_idx: np.ndarray, batch: int, p_f: np.ndarray, p_e: np.ndarray):

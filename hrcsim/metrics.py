@@ -74,8 +74,27 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
     for c, color in enumerate(task.COLORS):
         d[f"stock_human_{color}"] = human_stock[:, c]
         d[f"stock_robot_{color}"] = robot_stock[:, c]
+    d["n_actions_logged"] = np.asarray(final.n_log)[keep]
     d["n_correct_spots"] = (np.asarray(final.spot_state)[keep] == task.PLACED_CORRECT).sum(axis=1)
     return pd.DataFrame(d)
+
+
+def action_frame(final, keep, rows) -> pd.DataFrame:
+    """Long table of every finished action (the timeline), one row per action."""
+    from hrcsim.engine import LOG_COLUMNS
+
+    log = np.asarray(final.log)[keep]
+    n = np.minimum(np.asarray(final.n_log)[keep], log.shape[1])
+    valid = np.arange(log.shape[1])[None, :] < n[:, None]
+    ep_row = np.broadcast_to(rows[:, None], valid.shape)
+    d = {"row": ep_row[valid]}
+    for j, c in enumerate(LOG_COLUMNS):
+        d[c] = log[..., j][valid]
+    df = pd.DataFrame(d)
+    for c in ("agent", "act", "spot", "color"):
+        df[c] = df[c].astype(np.int16)
+    df["wrong"] = df["wrong"].astype(bool)
+    return df
 
 
 def trajectory_frame(final, keep, rows) -> pd.DataFrame:

@@ -41,6 +41,7 @@ class RunResult:
     episodes: pd.DataFrame
     trajectories: pd.DataFrame
     timing: Timing
+    actions: pd.DataFrame = None
     pool: dict = field(default_factory=dict)
 
 
@@ -79,7 +80,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
     total = len(table)
     batch = max(1, min(int(cfg.batch_size), total))
     timing = Timing()
-    frames, trajs = [], []
+    frames, trajs, acts = [], [], []
     compiled = set()
     try:
         for start in range(0, total, batch):
@@ -121,13 +122,20 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             host = {"solve_s": solve_s[keep], "cache_hits": hits[keep], "fallbacks": fallbacks[keep]}
             frames.append(metrics.episode_frame(final, keep, table, rows, cfg, host))
             trajs.append(metrics.trajectory_frame(final, keep, rows))
+            acts.append(metrics.action_frame(final, keep, rows))
             if progress is not None:
                 progress(min(start + batch, total), total, time.perf_counter() - t_start)
     finally:
         pool.close()
     timing.total_s = time.perf_counter() - t_start
     stats = {"solved": pool.solved, "cache_hits": pool.hits, "statuses": dict(pool.statuses), "solve_s": pool.solve_s}
-    return RunResult(pd.concat(frames, ignore_index=True), pd.concat(trajs, ignore_index=True), timing, stats)
+    return RunResult(
+        episodes=pd.concat(frames, ignore_index=True),
+        trajectories=pd.concat(trajs, ignore_index=True),
+        timing=timing,
+        pool=stats,
+        actions=pd.concat(acts, ignore_index=True),
+    )
 
 
 def _account(timing, compiled, name, dt, field_name):

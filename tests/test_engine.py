@@ -98,3 +98,23 @@ def test_worker_process_count_does_not_change_results():
     cols = [k for k in a.episodes.columns if k not in TIMING_COLUMNS]
     assert a.episodes[cols].equals(b.episodes[cols])
     assert a.trajectories.equals(b.trajectories)
+
+
+def test_timeline_respects_the_rules():
+    """From the action log: one action at a time per agent; no human placement under the red light."""
+    _, r = _run(16, "human.p_follow=0.3", "human.p_error=0.4", "seed=2")
+    acts = r.actions
+    assert len(acts) > 0
+    assert (r.episodes.n_actions_logged <= 256).all()
+    placing = {task.H_DO, task.H_DO_ASSIGNED, task.H_RETURN}
+    for row, a in acts.groupby("row"):
+        for agent in (0, 1):
+            phys = a[(a.agent == agent) & (a.t_end > a.t_start)].sort_values("t_start")
+            assert (phys.t_start.to_numpy()[1:] >= phys.t_end.to_numpy()[:-1] - 1e-4).all()
+        robot = a[(a.agent == 1) & a.sa_start.notna()]
+        human_sa = a[(a.agent == 0) & a.act.isin(placing)].t_end.to_numpy()
+        for s0, s1 in zip(robot.sa_start, robot.sa_end):
+            assert not ((human_sa > s0 + 1e-4) & (human_sa < s1 - 1e-4)).any()
+        # every spot ends with exactly one correct block
+        final = a[(a.act.isin([task.H_DO, task.H_DO_ASSIGNED, task.R_DO, task.R_DO_ASSIGNED]))]
+        assert set(final.spot) == set(range(task.N_SPOTS))
