@@ -59,7 +59,6 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
         "human_red_wait_s": np.asarray(final.h_red_wait, float)[keep],
         "human_travel_m": np.asarray(final.h_travel, float)[keep],
         "robot_travel_m": np.asarray(final.r_travel, float)[keep],
-        "solve_s": host["solve_s"],
         "cache_hits": host["cache_hits"],
         "n_fallback_plans": host["fallbacks"],
         "final_p_f": b_f @ np.asarray(est.grid_f),

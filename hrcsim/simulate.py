@@ -87,7 +87,6 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             rows = np.arange(start, min(start + batch, total))
             padded = np.concatenate([rows, np.full(batch - len(rows), rows[-1])]) if len(rows) < batch else rows
             ep = population.params(table, padded, int(cfg.seed))
-            solve_s = np.zeros(batch)
             hits = np.zeros(batch, np.int64)
             fallbacks = np.zeros(batch, np.int64)
             state, dt = _timed(eng.init, ep)
@@ -109,7 +108,6 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
                 timing.rounds += 1
                 timing.decisions += len(pend)
                 for i, p, h in zip(pend, plans, hit):
-                    solve_s[i] += p.solve_s
                     hits[i] += h
                     fallbacks[i] += p.status == "fallback"
                 arrays = engine.stack_plans(plans, pend, batch, p_f, p_e)
@@ -119,7 +117,9 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             final = jax.device_get(state)
             timing.transfer_s += time.perf_counter() - t0
             keep = slice(0, len(rows))
-            host = {"solve_s": solve_s[keep], "cache_hits": hits[keep], "fallbacks": fallbacks[keep]}
+            # Wall-clock solve times are kept only in the run's timing, so that the
+            # episode records repeat bit for bit.
+            host = {"cache_hits": hits[keep], "fallbacks": fallbacks[keep]}
             frames.append(metrics.episode_frame(final, keep, table, rows, cfg, host))
             trajs.append(metrics.trajectory_frame(final, keep, rows))
             acts.append(metrics.action_frame(final, keep, rows))

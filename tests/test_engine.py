@@ -8,7 +8,7 @@ import pytest
 from conftest import compose_cfg
 from hrcsim import population, simulate, task
 
-TIMING_COLUMNS = ["solve_s", "cache_hits"]
+TIMING_COLUMNS = ["cache_hits"]  # which decisions hit the cache depends on the batching
 BLOCKS_PER_COLOR = None  # set from the scenario config in each test
 
 
@@ -91,13 +91,17 @@ def test_thousand_humans_all_done():
     _check_conservation(cfg, df)
 
 
-def test_worker_process_count_does_not_change_results():
-    _, a = _run(10, "human.p_follow=0.3", "human.p_error=0.8", "seed=5")
-    _, b = _run(10, "human.p_follow=0.3", "human.p_error=0.8", "seed=5", "solver.processes=2",
-                "solver.min_batch_for_pool=1")
-    cols = [k for k in a.episodes.columns if k not in TIMING_COLUMNS]
-    assert a.episodes[cols].equals(b.episodes[cols])
-    assert a.trajectories.equals(b.trajectories)
+def test_worker_process_count_and_rerun_give_bit_identical_parquet(tmp_path):
+    from hrcsim import results
+
+    files = []
+    for k, extra in enumerate([(), (), ("solver.processes=2", "solver.min_batch_for_pool=1")]):
+        _, r = _run(10, "human.p_follow=0.3", "human.p_error=0.8", "seed=5", *extra)
+        for name, df in (("episodes", r.episodes), ("trajectories", r.trajectories), ("actions", r.actions)):
+            files.append((k, name, results.write_parquet(df, tmp_path / f"{k}_{name}.parquet").read_bytes()))
+    by = {(k, n): b for k, n, b in files}
+    for name in ("episodes", "trajectories", "actions"):
+        assert by[(0, name)] == by[(1, name)] == by[(2, name)], name
 
 
 def test_timeline_respects_the_rules():
