@@ -4,6 +4,8 @@
     hrcsim study [overrides]     the 9 human cells x 3 planners, printed tables
     hrcsim offline [overrides]   makespan-optimal allocation, as JSON
     hrcsim replay data=PATH out=PATH   real study sessions through the estimator
+    hrcsim sweep FILE [overrides]      the cells of a sweep file (sweeps/*.yaml), resumable
+    hrcsim report DIR                  tables, findings and figures of a sweep folder
 
 ``run`` and ``study`` are Hydra applications (``--help``, ``-m``, ``--cfg``
 work as usual); ``offline`` composes the same config without a run folder.
@@ -89,10 +91,39 @@ def _write(result, out: Path) -> list[Path]:
     ]
 
 
+def _cell_dir(obj) -> Path:
+    """The folder of this cell: ``out``, or Hydra's job folder; in a multirun, ``out/<job subdir>``."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if obj.out and HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        return Path(obj.out) / Path(HydraConfig.get().runtime.output_dir).name
+    return _out_dir(obj)
+
+
+def _job_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+
+
 def task_run(cfg) -> None:
     obj = _prepare(cfg)
+    from hrcsim import manifest
+
+    out = _cell_dir(obj)
+    cfg_dict = manifest.config_dict(cfg)
+    verdict = manifest.verify(out, manifest.config_hash(cfg_dict))
+    if verdict.ok:
+        print(f"hrcsim run: {out} is complete (manifest verified), skipped")
+        return
+    if verdict.manifest is not None or verdict.reason != "no manifest":
+        print(f"hrcsim run: recomputing {out}: {verdict.reason}")
+    manifest.clear(out)
+    t0 = time.perf_counter()
     from hrcsim import population, simulate, stats, task
 
+    manifest.code_record()  # the source as loaded, before a long simulation
     cell = population.cell_from_config(obj.human, obj.planner)
     print(
         f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
@@ -105,8 +136,16 @@ def task_run(cfg) -> None:
     counts = df.status.value_counts()
     print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in task.STATUS_NAMES[1:]))
     print("  " + _timing_line(r))
-    for p in _write(r, _out_dir(obj)):
+    paths = _write(r, out)
+    for p in paths:
         print(f"  wrote {p}")
+    from dataclasses import asdict
+
+    m = manifest.write(
+        out, cfg_dict, paths, cell=asdict(cell), overrides=_job_overrides(),
+        wall_s=round(time.perf_counter() - t0, 3), extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}},
+    )
+    print(f"  wrote {m}")
 
 
 def task_study(cfg) -> None:
@@ -191,9 +230,17 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_offline(rest)
     if sub == "replay":
         return cmd_replay(rest)
+    if sub == "sweep":
+        from hrcsim import sweep
+
+        return sweep.main(rest)
+    if sub == "report":
+        from hrcsim import report
+
+        return report.main(rest)
     apps = {"run": task_run, "study": task_study}
     if sub not in apps:
-        _fail(f"unknown command {sub!r}; commands: offline, replay, {', '.join(apps)}")
+        _fail(f"unknown command {sub!r}; commands: offline, replay, report, sweep, {', '.join(apps)}")
     sys.argv = [f"hrcsim {sub}"] + rest
     _hydra_app(apps[sub])()
     return 0

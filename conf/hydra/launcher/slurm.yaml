@@ -1,0 +1,19 @@
+# Cells as SLURM jobs through submitit. Needs the plugin, which is NOT a
+# dependency of hrcsim:  pip install hydra-submitit-launcher
+#   hrcsim sweep sweeps/paper_tables.yaml n_humans=2000 out=/shared/hrcsim/paper \
+#       hydra/launcher=slurm hydra.launcher.partition=cpu
+# The sweep folder must be on a file system that the compute nodes share.
+# Each cell is one array task; a cell resumes or is skipped like a local one.
+defaults:
+  - submitit_slurm
+
+timeout_min: 120
+nodes: 1
+tasks_per_node: 1
+cpus_per_task: 8          # CP-SAT worker processes of the cell: solver.processes=0 uses them all
+mem_gb: 16
+partition: null
+array_parallelism: 64     # cells running at once
+submitit_folder: ${hydra.sweep.dir}/.submitit/%j
+setup:
+  - export HRCSIM_JAX_CACHE=${hydra.sweep.dir}/.jax_cache
