@@ -6,6 +6,7 @@
     hrcsim replay data=PATH out=PATH   real study sessions through the estimator
     hrcsim sweep FILE [overrides]      the cells of a sweep file (sweeps/*.yaml), resumable
     hrcsim report DIR                  tables, findings and figures of a sweep folder
+    hrcsim render [overrides]    one episode's timeline (Gantt chart) and belief trajectory
 
 ``run`` and ``study`` are Hydra applications (``--help``, ``-m``, ``--cfg``
 work as usual); ``offline`` composes the same config without a run folder.
@@ -85,10 +86,13 @@ def _write(result, out: Path) -> list[Path]:
     from hrcsim import results
 
     out.mkdir(parents=True, exist_ok=True)
-    return [
+    paths = [
         results.write_parquet(result.episodes, out / "episodes.parquet"),
         results.write_parquet(result.trajectories, out / "trajectories.parquet"),
     ]
+    if result.actions is not None:
+        paths.append(results.write_parquet(result.actions, out / "actions.parquet"))
+    return paths
 
 
 def _cell_dir(obj) -> Path:
@@ -124,6 +128,8 @@ def task_run(cfg) -> None:
     from hrcsim import population, simulate, stats, task
 
     manifest.code_record()  # the source as loaded, before a long simulation
+    if obj.population.kind == "study":
+        return _run_study_population(obj, cfg_dict, out, t0)
     cell = population.cell_from_config(obj.human, obj.planner)
     print(
         f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
@@ -146,6 +152,63 @@ def task_run(cfg) -> None:
         wall_s=round(time.perf_counter() - t0, 3), extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}},
     )
     print(f"  wrote {m}")
+
+
+def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
+    """``population=study``: humans fitted to the real sessions, per pattern, compared with them."""
+    from hrcsim import manifest, results, study_sim
+
+    print(
+        f"hrcsim run: population=study ({study_sim.study_dir(obj)}), planner={obj.planner.name}, "
+        f"patterns={list(obj.population.patterns)}, N={obj.n_humans} per pattern, robot.durations="
+        f"{obj.robot.durations}, seed={obj.seed}"
+    )
+    episodes, traj, cmp = study_sim.run(obj, obj.planner, progress=None if obj.quiet else _progress)
+    table = study_sim.markdown(cmp)
+    print(table)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [
+        results.write_parquet(episodes, out / "episodes.parquet"),
+        results.write_parquet(traj, out / "trajectories.parquet"),
+        results.write_parquet(cmp, out / "study_comparison.parquet"),
+    ]
+    (out / "study_comparison.md").write_text(
+        "# Simulated study population vs the real dev sessions\n\n" + table + "\n"
+    )
+    for p in paths:
+        print(f"  wrote {p}")
+    m = manifest.write(out, cfg_dict, paths, cell={"population": "study"}, overrides=_job_overrides(),
+                       wall_s=round(time.perf_counter() - t0, 3))
+    print(f"  wrote {m}")
+
+
+def task_render(cfg) -> None:
+    """One episode of the configured cell: Gantt chart, belief trajectory and action log."""
+    obj = _prepare(cfg)
+    import numpy as np
+
+    from hrcsim import population, results, simulate, timeline
+
+    cell = population.cell_from_config(obj.human, obj.planner)
+    k = int(obj.episode_index)
+    table = population.EpisodeTable(cell=np.array([0]), index=np.array([k]), cells=(cell,))
+    r = simulate.simulate(obj, [cell], progress=None, table=table)
+    out = _out_dir(obj)
+    out.mkdir(parents=True, exist_ok=True)
+    e = r.episodes.iloc[0]
+    title = (
+        f"episode {k} (seed {obj.seed}): p_follow {cell.p_follow}, p_error {cell.p_error}, {cell.planner}, "
+        f"pattern {obj.scenario.pattern}, {obj.dynamics.name} - {e.status}, makespan {e.t_end:.0f} s, "
+        f"errors {e.n_human_errors}, assigned to human {e.n_assigned_to_human}"
+    )
+    timeline.gantt(r.actions, title, out / "gantt.png")
+    timeline.beliefs(r.trajectories, e, out / "beliefs.png")
+    acts = r.actions.assign(action=[timeline.label(a, b) for a, b in zip(r.actions.agent, r.actions.act)])
+    acts.to_csv(out / "actions.csv", index=False)
+    results.write_parquet(r.episodes, out / "episodes.parquet")
+    print(title)
+    for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet"):
+        print(f"  wrote {out / name}")
 
 
 def task_study(cfg) -> None:
@@ -238,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
         from hrcsim import report
 
         return report.main(rest)
-    apps = {"run": task_run, "study": task_study}
+    apps = {"run": task_run, "study": task_study, "render": task_render}
     if sub not in apps:
         _fail(f"unknown command {sub!r}; commands: offline, replay, report, sweep, {', '.join(apps)}")
     sys.argv = [f"hrcsim {sub}"] + rest

@@ -44,6 +44,7 @@ class EpisodeParams(NamedTuple):
     fixed_p_f: jax.Array
     fixed_p_e: jax.Array
     key: jax.Array
+    dyn: jax.Array  # (K,) the dynamics backend's per-episode data (``Dynamics.episode_data``)
 
 
 class Counters(NamedTuple):
@@ -251,7 +252,7 @@ class Engine:
         state = jnp.where((idx == spot) & (act == task.H_REJECT), task.INITIAL, state)
         stock = s.human_stock - jnp.where(is_place, jax.nn.one_hot(jnp.maximum(color, 0), task.N_COLORS, dtype=jnp.int32), 0)
 
-        dur = self.dyn.human_duration(hp.speed, act, color, k_dur)
+        dur = self.dyn.human_duration(ep.dyn, hp.speed, act, color, k_dur)
         wake = (s.r_phase == R_WAIT_FIRST) | (s.r_phase == R_IDLE)
         n = s.n._replace(
             assigned_to_robot=s.n.assigned_to_robot + (act == task.H_ASSIGN),

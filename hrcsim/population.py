@@ -100,4 +100,5 @@ def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodePa
         fixed_p_f=col("fixed_p_f"),
         fixed_p_e=col("fixed_p_e"),
         key=keys,
+        dyn=jnp.zeros((len(rows), 1), jnp.float32),  # filled by the dynamics backend
     )

@@ -14,6 +14,7 @@ from pathlib import Path
 from dataclasses import dataclass, field
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
@@ -87,6 +88,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             rows = np.arange(start, min(start + batch, total))
             padded = np.concatenate([rows, np.full(batch - len(rows), rows[-1])]) if len(rows) < batch else rows
             ep = population.params(table, padded, int(cfg.seed))
+            ep = ep._replace(dyn=jnp.asarray(eng.dyn.episode_data(np.asarray(ep.human.speed)), jnp.float32))
             hits = np.zeros(batch, np.int64)
             fallbacks = np.zeros(batch, np.int64)
             state, dt = _timed(eng.init, ep)

@@ -70,3 +70,24 @@ def gantt(actions: pd.DataFrame, title: str, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def beliefs(trajectories: pd.DataFrame, episode, path) -> None:
+    """p_f and p_e the planner used at each robot decision, and the cumulative R2 count."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    t = trajectories.t.to_numpy()
+    ax.step(t, trajectories.p_f, where="post", label="p_f (following preference)")
+    ax.step(t, trajectories.p_e, where="post", label="p_e (error-proneness)")
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("belief mean")
+    ax2 = ax.twinx()
+    ax2.step(t, trajectories.cum_assigned_to_human, where="post", color="gray", ls=":", label="assigned to human")
+    ax2.set_ylabel("subtasks assigned to the human")
+    lines = ax.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="upper left")
+    ax.set_title(f"true p_follow {episode.p_follow}, p_error {episode.p_error}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

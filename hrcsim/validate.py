@@ -13,7 +13,7 @@ from hrcsim import scenario as scenario_mod
 from hrcsim import task
 
 PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
-DYNAMICS = ("event",)
+DYNAMICS = ("event", "mjx")
 ROBOT_DURATIONS = ("nominal", "measured")
 
 

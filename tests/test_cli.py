@@ -75,3 +75,13 @@ def test_offline_prints_json():
 def test_unknown_command():
     p = hrcsim("fly")
     assert p.returncode == 2 and "unknown command" in p.stderr
+
+
+def test_render_writes_gantt_and_beliefs(tmp_path):
+    p = hrcsim("render", "human.p_follow=0.3", "human.p_error=0.4", "episode_index=2", f"out={tmp_path}",
+               "solver.processes=1")
+    assert p.returncode == 0, p.stderr
+    for name in ("gantt.png", "beliefs.png", "actions.csv"):
+        assert (tmp_path / name).stat().st_size > 0
+    acts = pd.read_csv(tmp_path / "actions.csv")
+    assert {"H1", "R1"} <= set(acts.action)

@@ -15,4 +15,8 @@ def make(dynamics_cfg, scenario, human_cfg, robot_cfg):
         from hrcsim.dynamics.event import EventDynamics
 
         return EventDynamics(scenario, human_cfg, robot_cfg, dynamics_cfg)
-    raise ValueError(f"dynamics.name={name!r}: unknown backend; allowed: ['event']")
+    if name == "mjx":
+        from hrcsim.dynamics.mjx import MjxDynamics
+
+        return MjxDynamics(scenario, human_cfg, robot_cfg, dynamics_cfg)
+    raise ValueError(f"dynamics.name={name!r}: unknown backend; allowed: ['event', 'mjx']")

@@ -2,9 +2,9 @@
 
 The engine asks a backend, inside jit and for one episode at a time, how
 long a human or robot action lasts once started and during which interval
-the robot occupies the shared area (the red light). A backend may keep
-physical state of its own in the episode (``init``); the event backend keeps
-none.
+the robot occupies the shared area (the red light). Per-episode data a
+backend needs (the human's trip times at its speed) is computed once per
+batch on the host by ``episode_data`` and passed in as ``dyn``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,10 @@ import jax
 class Dynamics(Protocol):
     name: str
 
-    def human_duration(self, speed: jax.Array, act: jax.Array, color: jax.Array, key: jax.Array) -> jax.Array:
+    def episode_data(self, speed) -> "np.ndarray":
+        """(B, K) per-episode data computed on the host before the rounds (e.g. trip times)."""
+
+    def human_duration(self, dyn: jax.Array, speed: jax.Array, act: jax.Array, color: jax.Array, key: jax.Array) -> jax.Array:
         """Seconds from the human's decision to the end of its action (placement or tablet)."""
 
     def robot_timing(self, act: jax.Array, spot: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:

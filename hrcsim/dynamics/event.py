@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from hrcsim import task
 
@@ -38,9 +39,13 @@ class EventDynamics:
         f = 1.0 + self.noise * jax.random.normal(key)
         return d * jnp.maximum(f, MIN_NOISE_FACTOR)
 
-    def human_duration(self, speed, act, color, key):
+    def episode_data(self, speed: np.ndarray) -> np.ndarray:
+        """(B, 4) seconds of the human's round trip per block color, at each human's speed."""
+        return np.asarray(self.human_trip)[None, :] / np.asarray(speed, np.float32)[:, None]
+
+    def human_duration(self, dyn, speed, act, color, key):
         c = jnp.maximum(color, 0)
-        walk = (self.human_trip[c] + self.d_handle) / speed
+        walk = dyn[c] + self.d_handle / speed
         d = jnp.select(
             [act == task.H_ASSIGN, act == task.H_REJECT],
             [jnp.float32(self.assign_time), jnp.float32(self.reject_time)],
