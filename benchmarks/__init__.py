@@ -1,0 +1,1 @@
+"""Benchmarks of hrcsim (``python -m benchmarks.<name>``); see benchmarks/README.md."""

@@ -1,0 +1,387 @@
+"""Planner speed-ups, one at a time, each against the baseline side by side; and the profile.
+
+    python -m benchmarks.speedups [--part e2e,solver,profile] [--humans 8] [--repeats 3]
+                                  [--decisions benchmarks/data/decisions.npz] [--limit 1500]
+                                  [--out benchmarks/results/speedups.json]
+
+* ``e2e``: whole runs (27 study cells x ``--humans``), the baseline config
+  against one change at a time: the plan cache off (``solver.cache=false``),
+  one process instead of two (``solver.processes=1``). The variants run in
+  turn inside each repeat, the order rotating from repeat to repeat, so slow
+  spells of a shared machine spread over all of them; medians are reported.
+* ``solver``: the recorded decisions, in this process, one decision at a
+  time through each variant of the CP-SAT planner in rotating order (cache
+  off): presolve on; CP-SAT's default linearization in the scheduling model;
+  linearization 0 in the allocation model too; CpModel built without its
+  pre-PEP8 aliases (OR-Tools 9.15 binds ~60 camelCase wrappers on every new
+  model); and every plan checked equal to the baseline's.
+* ``profile``: cProfile of a planning-heavy run (``solver.processes=1``, so
+  the solves happen in the profiled process) and of the planner alone on
+  the recorded decisions, grouped into buckets.
+
+The variants that hrcsim does not expose as config (presolve, linearization,
+the CpModel aliases) are applied from here by patching the planner module
+or OR-Tools in this process only; nothing under hrcsim/ changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import cProfile
+import io
+import os
+import pstats
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import common
+
+E2E_VARIANTS = {  # name -> (Hydra overrides, CpModel aliases off in this process)
+    "baseline": ([], False),
+    "cache off": (["solver.cache=false"], False),
+    "processes=1": (["solver.processes=1"], False),
+    # worker processes are spawned fresh and would not see the patch: measured in-process
+    "processes=1, no CpModel aliases": (["solver.processes=1"], True),
+}
+
+
+# --------------------------------------------------------------------------- end to end
+
+
+def e2e(humans: int, repeats: int, base_overrides: list[str]) -> dict:
+    from benchmarks.run import run_once
+
+    names = list(E2E_VARIANTS)
+    runs = {k: [] for k in names}
+    for rep in range(repeats):
+        order = names[rep % len(names):] + names[: rep % len(names)]
+        for name in order:
+            overrides, no_aliases = E2E_VARIANTS[name]
+            cfg = common.compose(*base_overrides, *overrides)
+            cells, per_cell = common.population(cfg, "study", humans * 27)
+            with (no_cpmodel_aliases() if no_aliases else contextlib.nullcontext()):
+                r = run_once(cfg, cells, per_cell)
+            r["fresh_solve_ms_p50"] = 1e3 * common.pct(r.pop("fresh_solve_s"), 50)
+            r["load_avg_1m"] = os.getloadavg()[0]
+            runs[name].append(r)
+            print(f"  e2e rep {rep} {name:32s} wall {r['wall_s']:.1f} s planning {r['planning_s']:.1f} s "
+                  f"(load {r['load_avg_1m']:.1f})", file=sys.stderr, flush=True)
+    base_plan = np.median([r["planning_s"] for r in runs["baseline"]])
+    base_wall = np.median([r["wall_s"] - r["compile_s"] for r in runs["baseline"]])
+    out = {"humans_per_cell": humans, "episodes": humans * 27, "repeats": repeats, "variants": {}}
+    for name in names:
+        rs = runs[name]
+        plan = float(np.median([r["planning_s"] for r in rs]))
+        wall = float(np.median([r["wall_s"] - r["compile_s"] for r in rs]))
+        out["variants"][name] = {
+            "overrides": E2E_VARIANTS[name][0],
+            "cpmodel_aliases_off": E2E_VARIANTS[name][1],
+            "planning_s": plan,
+            "wall_excl_compile_s": wall,
+            "episodes_per_s_excl_compile": humans * 27 / wall,
+            "solved": int(np.median([r["solved"] for r in rs])),
+            "decisions": int(np.median([r["decisions"] for r in rs])),
+            "fresh_solve_ms_p50": float(np.median([r["fresh_solve_ms_p50"] for r in rs])),
+            "planning_vs_baseline": plan / base_plan,
+            "wall_vs_baseline": wall / base_wall,
+            "per_repeat": rs,
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- solver variants
+
+
+@contextlib.contextmanager
+def _patched(obj, name, value):
+    saved = getattr(obj, name)
+    setattr(obj, name, value)
+    try:
+        yield
+    finally:
+        setattr(obj, name, saved)
+
+
+def no_cpmodel_aliases():
+    """OR-Tools 9.15's CpModel() binds ~60 deprecated camelCase wrappers per model; skip that here."""
+    from ortools.sat.python import cp_model
+
+    return _patched(cp_model.CpModel, "_add_pre_pep8_methods", lambda self: None)
+
+
+def solver_variants(solver_cfg):
+    """name -> (planner, context manager factory applied around each plan call)."""
+    from ortools.sat.python import cp_model
+
+    from hrcsim import planner as pm
+
+    cfg = replace(solver_cfg, cache=False)
+
+    def planner(**params):
+        p = pm.Planner(cfg)
+        p.params = replace(p.params, **params)
+        return p
+
+    orig_solver = pm._solver
+
+    def lin0_everywhere(params, linearization_level=None):
+        return orig_solver(params, 0 if linearization_level is None else linearization_level)
+
+    return {
+        "baseline": (planner(), contextlib.nullcontext),
+        "presolve on": (planner(presolve=True), contextlib.nullcontext),
+        "schedule linearization default": (
+            planner(), lambda: _patched(pm, "SCHEDULE_LINEARIZATION_LEVEL", None)),
+        "allocation linearization 0": (planner(), lambda: _patched(pm, "_solver", lin0_everywhere)),
+        "CpModel without pre-PEP8 aliases": (planner(), no_cpmodel_aliases),
+    }
+
+
+def _same_plan(a, b) -> bool:
+    return (
+        (a.action, a.spot, a.status, a.retries) == (b.action, b.spot, b.status, b.retries)
+        and np.array_equal(a.assign, b.assign)
+        and np.array_equal(a.reject, b.reject)
+        and ((np.isnan(a.makespan) and np.isnan(b.makespan)) or a.makespan == b.makespan)
+    )
+
+
+def solver_ab(ds, solver_cfg) -> dict:
+    variants = solver_variants(solver_cfg)
+    names = list(variants)
+    times = {k: [] for k in names}
+    same = {k: 0 for k in names}
+    same_ms = {k: 0 for k in names}
+    for i, d in enumerate(ds):
+        order = names[i % len(names):] + names[: i % len(names)]
+        plans = {}
+        for name in order:
+            p, ctx = variants[name]
+            with ctx():
+                t0 = time.perf_counter()
+                plans[name] = p.plan(d)
+                times[name].append(time.perf_counter() - t0)
+        for name in names:
+            same[name] += _same_plan(plans[name], plans["baseline"])
+            a, b = plans[name].makespan, plans["baseline"].makespan
+            same_ms[name] += bool((np.isnan(a) and np.isnan(b)) or a == b)
+    base = np.asarray(times["baseline"])
+    out = {"decisions": len(ds), "variants": {}}
+    for name in names:
+        t = np.asarray(times[name])
+        out["variants"][name] = {
+            "p50_ms": 1e3 * common.pct(t, 50),
+            "p90_ms": 1e3 * common.pct(t, 90),
+            "p99_ms": 1e3 * common.pct(t, 99),
+            "mean_ms": 1e3 * float(t.mean()),
+            "total_vs_baseline": float(t.sum() / base.sum()),
+            "median_per_decision_ratio": float(np.median(t / base)),
+            "same_plans_as_baseline": same[name],
+            "same_makespan_as_baseline": same_ms[name],
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- profile
+
+BUCKETS = {  # substring of "file:line(function)" -> bucket; first match wins, cumulative time
+    "CP-SAT search (C++ solve)": "cp_model_helper.solve",
+    "CpModel() pre-PEP8 aliases": "_add_pre_pep8_methods",
+    "allocation model (build + solve)": "planner.py:" + "_allocate",
+    "scheduling model (build + solve)": "planner.py:" + "_schedule",
+    "prepare (instance sets)": "planner.py:" + "prepare",
+    "acting rule": "plan_from_schedule",
+    "cache key": "cache_key",
+    "pool.decision (views -> Decision)": "pool.py:" + "decision",
+    "pool.plan": "pool.py:" + "plan",
+    "jitted round functions (stepping + compile)": "simulate.py:" + "_timed",
+    "device -> host (device_get)": "device_get",
+    "episode records (metrics)": "metrics.py:",
+}
+
+
+def _buckets(st: pstats.Stats, total: float) -> dict:
+    out = {}
+    for bucket, pat in BUCKETS.items():
+        cum = 0.0
+        for (file, line, fn), (cc, nc, tt, ct, callers) in st.stats.items():
+            key = f"{file}:{line}({fn})"
+            if ":" in pat:
+                f_pat, fn_pat = pat.split(":")
+                name_match = f_pat in file and fn_pat in ("", fn)
+            else:
+                name_match = pat in key
+            if name_match:
+                cum = max(cum, ct)  # the outermost entry (recursion-free here)
+        out[bucket] = {"cum_s": cum, "fraction": cum / total if total else float("nan")}
+    return out
+
+
+def _top(st: pstats.Stats, n: int = 15) -> list[dict]:
+    rows = sorted(st.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:n]
+    return [
+        {"function": f"{Path(f).name}:{l}({fn})", "calls": nc, "tottime_s": tt, "cumtime_s": ct}
+        for (f, l, fn), (cc, nc, tt, ct, _) in rows
+    ]
+
+
+def profile_run(humans: int, base_overrides: list[str]) -> dict:
+    from hrcsim import simulate
+
+    cfg = common.compose(*base_overrides, "solver.processes=1")
+    cells, per_cell = common.population(cfg, "study", humans * 27)
+    pr = cProfile.Profile()
+    t0 = time.perf_counter()
+    pr.enable()
+    r = simulate.simulate(cfg, cells, per_cell)
+    pr.disable()
+    wall = time.perf_counter() - t0
+    st = pstats.Stats(pr, stream=io.StringIO())
+    t = r.timing
+    return {
+        "episodes": per_cell * len(cells),
+        "wall_s_profiled": wall,
+        "timing_split": {k: getattr(t, k) for k in ("stepping_s", "planning_s", "transfer_s", "compile_s", "rest_s")},
+        "buckets": _buckets(st, wall),
+        "top_tottime": _top(st),
+    }
+
+
+def profile_planner(ds, solver_cfg) -> dict:
+    from hrcsim import planner as pm
+
+    p = pm.Planner(replace(solver_cfg, cache=False))
+    pr = cProfile.Profile()
+    t0 = time.perf_counter()
+    pr.enable()
+    for d in ds:
+        p.plan(d)
+    pr.disable()
+    wall = time.perf_counter() - t0
+    st = pstats.Stats(pr, stream=io.StringIO())
+    return {"decisions": len(ds), "wall_s_profiled": wall, "buckets": _buckets(st, wall), "top_tottime": _top(st)}
+
+
+def unprofiled_split(ds, solver_cfg) -> dict:
+    """Without a profiler: time in CP-SAT's solve calls, in CpModel(), and the rest of Planner.plan."""
+    from ortools.sat.python import cp_model
+
+    from hrcsim import planner as pm
+
+    acc = {"solve": 0.0, "cpmodel_init": 0.0}
+    orig_solve, orig_init = cp_model.CpSolver.solve, cp_model.CpModel.__init__
+
+    def solve(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return orig_solve(self, *a, **k)
+        finally:
+            acc["solve"] += time.perf_counter() - t0
+
+    def init(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return orig_init(self, *a, **k)
+        finally:
+            acc["cpmodel_init"] += time.perf_counter() - t0
+
+    p = pm.Planner(replace(solver_cfg, cache=False))
+    with _patched(cp_model.CpSolver, "solve", solve), _patched(cp_model.CpModel, "__init__", init):
+        t0 = time.perf_counter()
+        for d in ds:
+            p.plan(d)
+        total = time.perf_counter() - t0
+    return {
+        "decisions": len(ds),
+        "total_s": total,
+        "per_decision_ms": 1e3 * total / len(ds),
+        "cpsat_solve_fraction": acc["solve"] / total,
+        "cpmodel_init_fraction": acc["cpmodel_init"] / total,
+        "python_rest_fraction": 1 - (acc["solve"] + acc["cpmodel_init"]) / total,
+    }
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--part", default="e2e,solver,profile")
+    ap.add_argument("--humans", type=int, default=8, help="humans per study cell in the e2e and profile runs")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--decisions", type=Path, default=Path(__file__).resolve().parent / "data" / "decisions.npz")
+    ap.add_argument("--limit", type=int, default=1500, help="recorded decisions in the solver A/B and profile")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--out", type=Path, default=common.RESULTS / "speedups.json")
+    a = ap.parse_args(argv)
+    parts = set(a.part.split(","))
+    doc = {"schema": "hrcsim-bench-speedups/1", "created": common.now(), "machine": common.machine(),
+           "git": common.git_state(), "overrides": a.set}
+    if a.out.exists():  # keep the parts not rerun
+        import json
+
+        old = json.loads(a.out.read_text())
+        doc.update({k: v for k, v in old.items() if k in ("e2e", "solver", "profile") and k not in parts})
+    cfg = common.compose(*a.set)
+    if parts & {"solver", "profile"}:
+        df = common.load_decisions(a.decisions)
+        from benchmarks.milp_baseline import pick
+
+        ds = [df.decisions[i] for i in pick(len(df.decisions), a.limit, seed=2)]
+    if "solver" in parts:
+        doc["solver"] = solver_ab(ds, cfg.solver)
+        print_solver(doc["solver"])
+    if "e2e" in parts:
+        doc["e2e"] = e2e(a.humans, a.repeats, a.set)
+        print_e2e(doc["e2e"])
+    if "profile" in parts:
+        doc["profile"] = {
+            "run": profile_run(a.humans, a.set),
+            "planner": profile_planner(ds[:1000], cfg.solver),
+            "planner_unprofiled": unprofiled_split(ds[:1000], cfg.solver),
+        }
+        print_profile(doc["profile"])
+    doc["machine"]["load_avg_end"] = list(os.getloadavg())
+    path = common.write_json(a.out, doc)
+    print(f"wrote {path}")
+    return 0
+
+
+def print_solver(s: dict) -> None:
+    print(f"\nsolver variants, {s['decisions']} recorded decisions, interleaved per decision:")
+    print(f"{'variant':36s}{'p50 ms':>8s}{'p90 ms':>8s}{'p99 ms':>8s}{'total':>8s}{'median':>8s}{'same':>7s}{'same ms':>8s}")
+    for name, v in s["variants"].items():
+        print(f"{name:36s}{v['p50_ms']:8.2f}{v['p90_ms']:8.2f}{v['p99_ms']:8.2f}{v['total_vs_baseline']:8.2f}"
+              f"{v['median_per_decision_ratio']:8.2f}{v['same_plans_as_baseline']:7d}{v['same_makespan_as_baseline']:8d}")
+    print("total / median: time relative to the baseline (total time; median of per-decision ratios); "
+          "same: plans equal to the baseline's; same ms: equal makespan")
+
+
+def print_e2e(e: dict) -> None:
+    print(f"\nend to end, 27 cells x {e['humans_per_cell']} humans, {e['repeats']} interleaved repeats (medians):")
+    print(f"{'variant':32s}{'plan s':>8s}{'wall s':>8s}{'ep/s':>7s}{'solved':>8s}{'p50 ms':>8s}{'plan x':>8s}{'wall x':>8s}")
+    for name, v in e["variants"].items():
+        print(f"{name:32s}{v['planning_s']:8.1f}{v['wall_excl_compile_s']:8.1f}{v['episodes_per_s_excl_compile']:7.1f}"
+              f"{v['solved']:8d}{v['fresh_solve_ms_p50']:8.2f}{v['planning_vs_baseline']:8.2f}{v['wall_vs_baseline']:8.2f}")
+    print("wall excludes compile; x: relative to the baseline")
+
+
+def print_profile(p: dict) -> None:
+    for name in ("run", "planner"):
+        q = p[name]
+        print(f"\nprofile ({name}), {q['wall_s_profiled']:.1f} s profiled:")
+        for b, v in q["buckets"].items():
+            if v["cum_s"] > 0:
+                print(f"  {b:38s}{v['cum_s']:8.2f} s {100 * v['fraction']:6.1f} %")
+    u = p["planner_unprofiled"]
+    print(f"\nunprofiled planner: {u['per_decision_ms']:.2f} ms/decision; CP-SAT solve {100 * u['cpsat_solve_fraction']:.0f} %, "
+          f"CpModel() {100 * u['cpmodel_init_fraction']:.0f} %, other Python {100 * u['python_rest_fraction']:.0f} %")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

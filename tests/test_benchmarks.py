@@ -1,0 +1,103 @@
+"""The benchmark suite: the quick run writes valid JSON; the paper's MILPs agree with CP-SAT."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+pulp = pytest.importorskip("pulp")  # the `bench` extra
+
+from benchmarks import common, milp_baseline, run  # noqa: E402
+from hrcsim import planner, task  # noqa: E402
+
+
+def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
+    out = tmp_path / "quick.json"
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.run(
+        [sys.executable, "-m", "benchmarks.run", "--quick", "--out", str(out)],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == run.SCHEMA
+    for k in ("cpu_count", "jax_devices", "jax_backend", "load_avg"):
+        assert k in doc["machine"]
+    assert doc["config"]["dynamics"] == "event"
+    (r,) = doc["results"]
+    assert set(run.RESULT_KEYS) <= set(r)
+    assert r["n_episodes"] == 27 and r["repeats"] == 1
+    assert r["episodes_per_s"] > 0 and r["decisions"] > 0 and r["solved"] > 0
+    assert 0.0 <= r["cache_hit_rate"] <= 1.0
+    assert r["solved"] + r["cache_hits"] == r["decisions"]
+    assert 0 < r["solve_ms_p50"] <= r["solve_ms_p99"]
+    assert sum(r[k] for k in run.SPLIT) == pytest.approx(r["wall_s"], rel=1e-6)
+    assert sum(r["episode_statuses"].values()) == 27
+    assert "episodes/s" in p.stdout or "ep/s" in p.stdout
+
+
+def _generated(n: int, seed: int = 0) -> list[planner.Decision]:
+    """Small late-episode decisions: few spots left, wrong blocks, pending assignments, a busy human, a missing color."""
+    cfg = common.compose()
+    from hrcsim import pool, scenario
+
+    scen = scenario.build(cfg.scenario, cfg.robot)
+    p = pool.DecisionPool(cfg.solver, cfg.planner, scen)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        state = np.full(task.N_SPOTS, task.PLACED_CORRECT)
+        busy = np.zeros(task.N_SPOTS, np.int32)
+        for ws in rng.choice(task.N_WORKSPACES, 2, replace=False):  # two workspaces not finished
+            first = ws * 5 + rng.integers(3, 5)
+            state[first:ws * 5 + 5] = task.INITIAL
+            state[first] = rng.choice([task.INITIAL, task.MISPLACED, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT])
+        remaining = 0.0
+        if k % 3 == 1:  # the human is placing the first open spot
+            i = int(np.flatnonzero(state != task.PLACED_CORRECT)[0])
+            state[i] = task.INITIAL
+            busy[i] = task.BUSY_HUMAN
+            remaining = float(rng.uniform(1, 20))
+        robot_can = np.ones(task.N_SPOTS, bool)
+        if k % 4 == 3:  # the robot has run out of one color
+            robot_can[np.flatnonzero(state != task.PLACED_CORRECT)[-1]] = False
+        out.append(planner.Decision(
+            state=state, busy=busy, human_remaining=remaining, t_h=p.t_h, t_r=p.t_r,
+            robot_can=robot_can, human_can=np.ones(task.N_SPOTS, bool),
+            p_f=float(rng.uniform()), p_e=float(rng.uniform()), c_f=p.c_f, c_v=p.c_v, c_e=p.c_e,
+        ))
+    return out
+
+
+def _small_recorded(k: int) -> list[planner.Decision]:
+    ds = common.load_decisions(milp_baseline.SAMPLE_DECISIONS).decisions
+    size = np.array([planner.prepare(d, 100).in_i.sum() for d in ds])
+    ok = np.flatnonzero((size >= 2) & (size <= 7))
+    return [ds[i] for i in ok[np.argsort(size[ok], kind="stable")][:k]]
+
+
+def test_milp_baseline_agrees_with_cpsat_on_small_instances(tmp_path):
+    ds = _small_recorded(5) + _generated(6)
+    assert len(ds) == 11
+    cfg = common.compose()
+    r = milp_baseline.compare(ds, cfg.solver, time_limit_s=30)
+    g = r["agreement"]
+    assert g["steps"] >= len(ds)
+    assert g["z_differ"] == 0 and g["z_not_proven"] == 0 and g["z_equal"] == g["steps"]
+    assert g["makespan_differ"] == 0 and g["feasibility_differ"] == 0 and g["makespan_equal"] == g["steps"]
+    assert g["z_max_abs_diff_s"] <= 0.5 * task.N_SPOTS / int(cfg.solver.cost_scale)
+    # the decision files round-trip without pickle
+    path = common.save_decisions(tmp_path / "d.npz", ds, {"n": len(ds)}, {"k": np.arange(len(ds))})
+    back = common.load_decisions(path)
+    assert back.meta == {"n": len(ds)} and list(back.extra["k"]) == list(range(len(ds)))
+    assert all(planner.cache_key(a, 100) == planner.cache_key(b, 100) for a, b in zip(ds, back.decisions))
