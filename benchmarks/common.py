@@ -159,6 +159,27 @@ def machine() -> dict:
     }
 
 
+_CPU_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+
+
+def cpu_times() -> dict:
+    """The machine-wide CPU time counters of /proc/stat (empty where there is none)."""
+    try:
+        first = Path("/proc/stat").read_text().splitlines()[0].split()
+    except (OSError, IndexError):
+        return {}
+    return dict(zip(_CPU_FIELDS, (int(x) for x in first[1:9])))
+
+
+def cpu_share(t0: dict, t1: dict) -> dict:
+    """Shares of CPU time between two ``cpu_times()``: idle, and stolen by the hypervisor (other VMs)."""
+    if not t0 or not t1:
+        return {}
+    d = {k: t1[k] - t0[k] for k in _CPU_FIELDS}
+    total = sum(d.values()) or 1
+    return {"idle": d["idle"] / total, "steal": d["steal"] / total, "user": (d["user"] + d["nice"]) / total}
+
+
 def _cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

@@ -422,7 +422,7 @@ def summarize_agreement(rows: list[dict]) -> dict:
             c["makespan_equal"] += 1
             c["makespan_equal_not_proven"] += unproven
         elif unproven:
-            c["makespan_not_proven_and_worse"] += 1  # a solver stopped at its limit on a worse schedule
+            c["makespan_not_proven_and_worse"] += 1  # differs, but a solver stopped at its limit (no proof)
         else:
             dms.append(d)
             c["makespan_differ"] += 1
@@ -561,6 +561,7 @@ def main(argv=None) -> int:
         if k % 10 == 0 or k == n:
             print(f"  {k}/{n}", file=sys.stderr, flush=True)
 
+    cpu0 = common.cpu_times()
     for v in a.variant or ["printed"]:
         t0 = time.perf_counter()
         r = compare(ds, cfg.solver, prune=(v == "pruned"), time_limit_s=a.cbc_time_limit, progress=progress)
@@ -572,6 +573,7 @@ def main(argv=None) -> int:
         out["strict_paper"] = r
         print_strict(r)
     out["machine"]["load_avg_end"] = list(os.getloadavg())
+    out["machine"]["cpu_share"] = common.cpu_share(cpu0, common.cpu_times())
     path = common.write_json(a.out, out)
     print(f"wrote {path}")
     return 0

@@ -79,7 +79,9 @@ def record(humans: int, kind: str, overrides: list[str], keep_all: bool = False)
 def sample(ds, extra, k: int, seed: int = 0) -> list[int]:
     """Indices of ``k`` decisions: the hardest kinds first (retries, corrections, a busy human), then random."""
     rng = np.random.default_rng(seed)
-    corr = np.array([bool((d.state == 4).any()) for d in ds])
+    from hrcsim import task
+
+    corr = np.array([bool((d.state == task.MISPLACED).any()) for d in ds])
     busy = np.array([bool((d.busy != 0).any()) for d in ds])
     retry = extra["retries"] > 0
     picked: list[int] = []

@@ -45,7 +45,7 @@ RESULT_KEYS = (
     "n_requested", "n_episodes", "cells", "humans_per_cell", "repeats", "wall_s", "episodes_per_s",
     "episodes_per_s_excl_compile", *SPLIT, "split_fraction", "rounds", "decisions", "solved", "cache_hits",
     "cache_hit_rate", "decisions_per_planning_s", "solve_ms_p50", "solve_ms_p99", "solve_statuses",
-    "episode_statuses", "batch_size", "batches", "padded_episodes", "per_repeat",
+    "episode_statuses", "batch_size", "batches", "padded_episodes", "cpu_share", "per_repeat",
 )
 
 
@@ -79,7 +79,9 @@ def measure(cfg, kind: str, n: int, repeats: int | None) -> dict:
     cells, per_cell = common.population(cfg, kind, n)
     n_ep = len(cells) * per_cell
     reps = repeats or default_repeats(n_ep)
+    cpu0 = common.cpu_times()
     runs = [run_once(cfg, cells, per_cell) for _ in range(reps)]
+    cpu = common.cpu_share(cpu0, common.cpu_times())
     batch = max(1, min(int(cfg.batch_size), n_ep))
     batches = -(-n_ep // batch)
     med = lambda k: float(np.median([r[k] for r in runs]))  # noqa: E731
@@ -111,6 +113,7 @@ def measure(cfg, kind: str, n: int, repeats: int | None) -> dict:
         batch_size=batch,
         batches=batches,
         padded_episodes=batches * batch - n_ep,  # copies of the last episode that fill the last batch
+        cpu_share=cpu,  # machine-wide, during this size's runs: idle, stolen by other VMs, user
         per_repeat=runs,
     )
     return res

@@ -64,13 +64,30 @@ def e2e(humans: int, repeats: int, base_overrides: list[str]) -> dict:
             overrides, no_aliases = E2E_VARIANTS[name]
             cfg = common.compose(*base_overrides, *overrides)
             cells, per_cell = common.population(cfg, "study", humans * 27)
+            cpu0 = common.cpu_times()
             with (no_cpmodel_aliases() if no_aliases else contextlib.nullcontext()):
                 r = run_once(cfg, cells, per_cell)
+            r["cpu_share"] = common.cpu_share(cpu0, common.cpu_times())
             r["fresh_solve_ms_p50"] = 1e3 * common.pct(r.pop("fresh_solve_s"), 50)
             r["load_avg_1m"] = os.getloadavg()[0]
             runs[name].append(r)
             print(f"  e2e rep {rep} {name:32s} wall {r['wall_s']:.1f} s planning {r['planning_s']:.1f} s "
-                  f"(load {r['load_avg_1m']:.1f})", file=sys.stderr, flush=True)
+                  f"(load {r['load_avg_1m']:.1f}, steal {100 * r['cpu_share'].get('steal', float('nan')):.0f} %)",
+                  file=sys.stderr, flush=True)
+    return summarize_e2e(runs, humans, repeats)
+
+
+def summarize_e2e(runs: dict, humans: int, repeats: int) -> dict:
+    """Medians per variant, and paired ratios: each repeat's variant over the same repeat's baseline.
+
+    The paired ratio is the robust number on a machine whose speed drifts
+    from one minute to the next (the medians of absolute times are not).
+    """
+    names = list(runs)
+
+    def paired(name, ref):
+        return float(np.median([a["planning_s"] / b["planning_s"] for a, b in zip(runs[name], runs[ref])]))
+
     base_plan = np.median([r["planning_s"] for r in runs["baseline"]])
     base_wall = np.median([r["wall_s"] - r["compile_s"] for r in runs["baseline"]])
     out = {"humans_per_cell": humans, "episodes": humans * 27, "repeats": repeats, "variants": {}}
@@ -78,9 +95,9 @@ def e2e(humans: int, repeats: int, base_overrides: list[str]) -> dict:
         rs = runs[name]
         plan = float(np.median([r["planning_s"] for r in rs]))
         wall = float(np.median([r["wall_s"] - r["compile_s"] for r in rs]))
-        out["variants"][name] = {
-            "overrides": E2E_VARIANTS[name][0],
-            "cpmodel_aliases_off": E2E_VARIANTS[name][1],
+        v = {
+            "overrides": E2E_VARIANTS.get(name, ([], False))[0],
+            "cpmodel_aliases_off": E2E_VARIANTS.get(name, ([], False))[1],
             "planning_s": plan,
             "wall_excl_compile_s": wall,
             "episodes_per_s_excl_compile": humans * 27 / wall,
@@ -89,8 +106,12 @@ def e2e(humans: int, repeats: int, base_overrides: list[str]) -> dict:
             "fresh_solve_ms_p50": float(np.median([r["fresh_solve_ms_p50"] for r in rs])),
             "planning_vs_baseline": plan / base_plan,
             "wall_vs_baseline": wall / base_wall,
+            "planning_paired_ratio_median": paired(name, "baseline"),
             "per_repeat": rs,
         }
+        if name == "processes=1, no CpModel aliases" and "processes=1" in runs:
+            v["planning_paired_ratio_vs_processes1"] = paired(name, "processes=1")
+        out["variants"][name] = v
     return out
 
 
@@ -116,8 +137,6 @@ def no_cpmodel_aliases():
 
 def solver_variants(solver_cfg):
     """name -> (planner, context manager factory applied around each plan call)."""
-    from ortools.sat.python import cp_model
-
     from hrcsim import planner as pm
 
     cfg = replace(solver_cfg, cache=False)
@@ -184,6 +203,45 @@ def solver_ab(ds, solver_cfg) -> dict:
             "same_plans_as_baseline": same[name],
             "same_makespan_as_baseline": same_ms[name],
         }
+    return out
+
+
+def allocation_ties(ds, solver_cfg) -> dict:
+    """Where presolve / allocation linearization 0 pick another allocation: is its objective the same?
+
+    The objective is lexicographic (z, then human time), so a different q
+    with the same pair is a tie among optima, not a worse allocation.
+    """
+    from hrcsim import planner as pm
+
+    scale = int(solver_cfg.cost_scale)
+    base = pm.Planner(replace(solver_cfg, cache=False)).params
+    orig = pm._solver
+
+    def lin0(params, linearization_level=None):
+        return orig(params, 0 if linearization_level is None else linearization_level)
+
+    def key(inst, q):
+        ch, cr, load = pm.allocation_costs(inst, scale)
+        idx = np.flatnonzero(inst.in_i)
+        hum = q[idx] == pm.Q_HUMAN
+        return int(max(ch[idx][hum].sum(), cr[idx][~hum].sum() + load)), int(inst.dh[idx][hum].sum())
+
+    out = {}
+    for name in ("presolve on", "allocation linearization 0"):
+        differ = same_objective = 0
+        for d in ds:
+            inst = pm.prepare(d, scale)
+            qa, _ = pm._allocate(inst, scale, [], base)
+            if name == "presolve on":
+                qb, _ = pm._allocate(inst, scale, [], replace(base, presolve=True))
+            else:
+                with _patched(pm, "_solver", lin0):
+                    qb, _ = pm._allocate(inst, scale, [], base)
+            if qa is not None and qb is not None and not np.array_equal(qa, qb):
+                differ += 1
+                same_objective += key(inst, qa) == key(inst, qb)
+        out[name] = {"allocations": len(ds), "differ": differ, "differ_with_same_objective": same_objective}
     return out
 
 
@@ -335,6 +393,7 @@ def main(argv=None) -> int:
         ds = [df.decisions[i] for i in pick(len(df.decisions), a.limit, seed=2)]
     if "solver" in parts:
         doc["solver"] = solver_ab(ds, cfg.solver)
+        doc["solver"]["allocation_ties"] = allocation_ties(ds, cfg.solver)
         print_solver(doc["solver"])
     if "e2e" in parts:
         doc["e2e"] = e2e(a.humans, a.repeats, a.set)
@@ -360,15 +419,20 @@ def print_solver(s: dict) -> None:
               f"{v['median_per_decision_ratio']:8.2f}{v['same_plans_as_baseline']:7d}{v['same_makespan_as_baseline']:8d}")
     print("total / median: time relative to the baseline (total time; median of per-decision ratios); "
           "same: plans equal to the baseline's; same ms: equal makespan")
+    for name, t in s.get("allocation_ties", {}).items():
+        print(f"{name}: {t['differ']} of {t['allocations']} allocations differ, "
+              f"{t['differ_with_same_objective']} of them with the same (z, human time)")
 
 
 def print_e2e(e: dict) -> None:
     print(f"\nend to end, 27 cells x {e['humans_per_cell']} humans, {e['repeats']} interleaved repeats (medians):")
-    print(f"{'variant':32s}{'plan s':>8s}{'wall s':>8s}{'ep/s':>7s}{'solved':>8s}{'p50 ms':>8s}{'plan x':>8s}{'wall x':>8s}")
+    print(f"{'variant':32s}{'plan s':>8s}{'wall s':>8s}{'ep/s':>7s}{'solved':>8s}{'p50 ms':>8s}{'plan x':>8s}{'wall x':>8s}{'paired':>8s}")
     for name, v in e["variants"].items():
         print(f"{name:32s}{v['planning_s']:8.1f}{v['wall_excl_compile_s']:8.1f}{v['episodes_per_s_excl_compile']:7.1f}"
-              f"{v['solved']:8d}{v['fresh_solve_ms_p50']:8.2f}{v['planning_vs_baseline']:8.2f}{v['wall_vs_baseline']:8.2f}")
-    print("wall excludes compile; x: relative to the baseline")
+              f"{v['solved']:8d}{v['fresh_solve_ms_p50']:8.2f}{v['planning_vs_baseline']:8.2f}{v['wall_vs_baseline']:8.2f}"
+              f"{v['planning_paired_ratio_median']:8.2f}")
+    print("wall excludes compile; x: medians relative to the baseline's; paired: median over repeats of "
+          "planning / the same repeat's baseline planning")
 
 
 def print_profile(p: dict) -> None:
