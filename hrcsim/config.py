@@ -125,6 +125,10 @@ class DynamicsConfig:
 
     name: str = "event"  # event | mjx
     duration_noise: float = 0.0  # relative sd of human/robot durations (event dynamics)
+    # mjx only (docs/mjx.md): one control and one MJX step per period; every timer is a whole period.
+    control_period_s: float = 0.05
+    robot_speed_mps: float = 0.4  # robot base speed cap (study planner: 20 s more for 8 m more)
+    red_light_zone_m: float = 1.0  # red light while the busy robot is this close to its SA stand point
 
 
 @dataclass

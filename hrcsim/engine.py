@@ -27,8 +27,28 @@ R_IDLE = 3  # the last plan had nothing for it; re-plans when the task changes
 
 PHYSICAL_HUMAN = (task.H_DO, task.H_DO_ASSIGNED, task.H_RETURN)
 
+# Physical phases of an action (``dynamics=mjx`` only; the event backend leaves them at NONE).
+PH_NONE = 0
+HP_TABLET = 1  # assigning / rejecting on the tablet (a dwell)
+HP_OUT = 2  # walking SA -> table
+HP_HANDLE = 3  # picking and scanning at the table (a dwell)
+HP_BACK = 4  # walking table -> SA
+HP_AT_SA = 5  # at SA, waiting for the red light to go off
+HP_READY = 6  # the action ends now (h_end = t)
+RP_PRE = 1  # returning: removing the wrong block at SA (a dwell)
+RP_OUT = 2  # driving SA -> table / conveyor
+RP_AWAY = 3  # picking at the table / dropping at the conveyor (a dwell)
+RP_BACK = 4  # driving back to SA
+RP_POST = 5  # placing at SA (a dwell)
+RP_READY = 6  # the action ends now (r_end = t)
+NO_TICK = np.iinfo(np.int32).max
+
 # Columns of the action log: one row per finished action (tablet actions included).
-LOG_COLUMNS = ("t_start", "t_end", "agent", "act", "spot", "color", "wrong", "sa_start", "sa_end")
+# sa_start/sa_end: the robot's interval at SA of the manipulation; pass_start/pass_end (mjx only):
+# its other stay inside the SA zone in the same action (driving off at the start of a placement,
+# arriving back at the end of a return).
+LOG_COLUMNS = ("t_start", "t_end", "agent", "act", "spot", "color", "wrong", "sa_start", "sa_end",
+               "pass_start", "pass_end")
 LOG_FIELDS = len(LOG_COLUMNS)
 AGENT_HUMAN = 0
 AGENT_ROBOT = 1
@@ -101,6 +121,31 @@ class EpisodeState(NamedTuple):
     traj_assigned: jax.Array  # cumulative R2 count after each decision
     log: jax.Array  # (L, LOG_FIELDS) float32 action log, rows in completion order; unused rows NaN
     n_log: jax.Array
+    # Physical state (dynamics=mjx; constant under the event backend).
+    tick: jax.Array  # control periods since the start; t = tick * period
+    qpos: jax.Array  # (4,) human xy, robot xy
+    qvel: jax.Array  # (4,)
+    h_ph: jax.Array  # human phase (HP_*)
+    h_place: jax.Array  # 0 HT1, 1 HT2
+    h_k: jax.Array  # waypoint index in the current leg
+    h_timer: jax.Array  # tick at which the current dwell ends
+    h_dwell: jax.Array  # ticks of the handling dwell of the current action
+    h_eta: jax.Array  # nominal end of the current action (what the planner is told)
+    r_ph: jax.Array  # robot phase (RP_*)
+    r_place: jax.Array  # 0 RT1, 1 RT2, 2 conveyor
+    r_k: jax.Array
+    r_timer: jax.Array
+    r_dwell: jax.Array  # ticks of the dwell away from SA
+    r_sa_ticks: jax.Array  # ticks of the dwell at SA
+    r_end_tick: jax.Array  # nominal end of the action (a placement ends then)
+    r_pass_start: jax.Array
+    r_pass_end: jax.Array
+    min_clear: jax.Array  # smallest human-robot clearance over every step (m)
+    h_vmax: jax.Array  # largest speed over every step (m/s)
+    r_vmax: jax.Array
+    red_margin: jax.Array  # smallest distance of the busy robot from its SA stand at a human place/remove
+    n_steps: jax.Array  # physics steps taken
+    n_skips: jax.Array  # skip-aheads over dwells
 
 
 class DecisionView(NamedTuple):
@@ -142,7 +187,11 @@ class Engine:
             human_far=jnp.asarray(scenario.human_far),
             colors=self.colors,
         )
-        self.advance = jax.jit(jax.vmap(self._advance_one))
+        self.physical = bool(getattr(dynamics, "physical", False))
+        if self.physical:
+            self.advance = jax.jit(self._advance_batch)
+        else:
+            self.advance = jax.jit(jax.vmap(self._advance_one))
         self.apply_plans = jax.jit(jax.vmap(self._apply_plan))
         self.view = jax.jit(jax.vmap(self._view))
         self.init = jax.jit(jax.vmap(self._init))
@@ -191,6 +240,23 @@ class Engine:
             traj_assigned=jnp.full(d, -1, jnp.int32),
             log=jnp.full((self.n_log, LOG_FIELDS), jnp.nan, jnp.float32),
             n_log=z,
+            **self._init_phys(),
+        )
+
+    def _init_phys(self) -> dict:
+        z = jnp.int32(0)
+        nan = jnp.float32(jnp.nan)
+        if self.physical:
+            qpos, qvel = self.dyn.home_qpos, self.dyn.home_qvel
+            clear, vmax, margin = self.dyn.clearance(qpos), jnp.float32(0.0), INF
+        else:
+            qpos, qvel = jnp.zeros(4, jnp.float32), jnp.zeros(4, jnp.float32)
+            clear = vmax = margin = nan
+        return dict(
+            tick=z, qpos=qpos, qvel=qvel,
+            h_ph=z, h_place=z, h_k=z, h_timer=z, h_dwell=z, h_eta=INF,
+            r_ph=z, r_place=z, r_k=z, r_timer=z, r_dwell=z, r_sa_ticks=z, r_end_tick=z, r_pass_start=INF, r_pass_end=INF,
+            min_clear=clear, h_vmax=vmax, r_vmax=vmax, red_margin=margin, n_steps=z, n_skips=z,
         )
 
     # --------------------------------------------------------------- helpers
@@ -254,6 +320,14 @@ class Engine:
 
         dur = self.dyn.human_duration(ep.dyn, hp.speed, act, color, k_dur)
         wake = (s.r_phase == R_WAIT_FIRST) | (s.r_phase == R_IDLE)
+        if self.physical:
+            phys = self._human_starts(ep, s, act, color, dur, k_dur)
+            h_end = INF
+            travel = s.h_travel  # measured step by step
+        else:
+            phys = {}
+            h_end = jnp.where(none, INF, s.t + dur)
+            travel = s.h_travel + self.dyn.human_travel(act, color)
         n = s.n._replace(
             assigned_to_robot=s.n.assigned_to_robot + (act == task.H_ASSIGN),
             wrong_assignments=s.n.wrong_assignments + ((act == task.H_ASSIGN) & ch.wrong),
@@ -267,7 +341,7 @@ class Engine:
             h_spot=spot,
             h_color=color,
             h_wrong=ch.wrong,
-            h_end=jnp.where(none, INF, s.t + dur),
+            h_end=h_end,
             h_start=s.t,
             h_waiting=none,
             p_follow=p_follow,
@@ -276,7 +350,22 @@ class Engine:
             r_phase=jnp.where(~none & wake, R_NEEDS_PLAN, s.r_phase),
             belief=belief,
             n=n,
-            h_travel=s.h_travel + self.dyn.human_travel(act, color),
+            h_travel=travel,
+            **phys,
+        )
+
+    def _human_starts(self, ep, s, act, color, dur, key):
+        """Phase, leg and dwells of a human action that starts now (mjx)."""
+        d = self.dyn
+        walks = (act == task.H_DO) | (act == task.H_DO_ASSIGNED) | (act == task.H_RETURN)
+        tablet = (act == task.H_ASSIGN) | (act == task.H_REJECT)
+        return dict(
+            h_ph=jnp.select([walks, tablet], [HP_OUT, HP_TABLET], PH_NONE).astype(jnp.int32),
+            h_place=d.human_place_of(color),
+            h_k=jnp.int32(0),
+            h_timer=s.tick + d.ticks(dur),  # used by the tablet phase
+            h_dwell=d.ticks(d.human_handle_s(ep.human.speed, key)),
+            h_eta=jnp.where(act == task.H_NONE, INF, s.t + dur),
         )
 
     # ----------------------------------------------------------- next event
@@ -295,7 +384,10 @@ class Engine:
         idx = jnp.arange(task.N_SPOTS)
         # Human event: an action at the shared area waits while the robot is there (red light).
         h_phys = (s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED) | (s.h_act == task.H_RETURN)
-        red = (s.r_phase == R_BUSY) & (s.r_sa_start <= t_new) & (t_new < s.r_sa_end)
+        if self.physical:
+            red = jnp.bool_(False)  # the human waited at SA in the stepped phases (_physics)
+        else:
+            red = (s.r_phase == R_BUSY) & (s.r_sa_start <= t_new) & (t_new < s.r_sa_end)
         h_blocked = human_first & h_phys & red
         h_done = human_first & ~h_blocked
         place = h_done & ((s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED))
@@ -339,9 +431,12 @@ class Engine:
             robot_returns=s.n.robot_returns + r_ret,
             events=s.n.events + 1,
         )
-        h_row = _row(s.h_start, t_new, AGENT_HUMAN, s.h_act, s.h_spot, s.h_color, s.h_wrong, jnp.nan, jnp.nan)
+        h_row = _row(s.h_start, t_new, AGENT_HUMAN, s.h_act, s.h_spot, s.h_color, s.h_wrong, jnp.nan, jnp.nan,
+                     jnp.nan, jnp.nan)
         r_color = jnp.where(r_ret, returned, self.colors[rs])
-        r_row = _row(s.r_start, t_new, AGENT_ROBOT, s.r_act, s.r_spot, r_color, False, s.r_sa_start, s.r_sa_end)
+        passes = (s.r_pass_start, s.r_pass_end) if self.physical else (jnp.nan, jnp.nan)
+        r_row = _row(s.r_start, t_new, AGENT_ROBOT, s.r_act, s.r_spot, r_color, False, s.r_sa_start, s.r_sa_end,
+                     *passes)
         log, n_log = _log_rows(s.log, s.n_log, jnp.stack([h_row, r_row]), jnp.stack([h_done, robot_ev]))
         r_phase = jnp.where(robot_ev, R_NEEDS_PLAN, s.r_phase)
         r_phase = jnp.where(h_done & (r_phase == R_IDLE), R_NEEDS_PLAN, r_phase)
@@ -351,7 +446,22 @@ class Engine:
             [task.DONE, task.TIMEOUT, task.STUCK],
             task.RUNNING,
         )
+        phys = {}
+        if self.physical:
+            # Red-light check of the rule itself: where was the busy robot when the human
+            # placed or removed a block?
+            busy = s.r_phase == R_BUSY
+            dist = jnp.linalg.norm(self.dyn.positions(s.qpos)[1] - self.dyn.robot_sa)
+            phys = dict(
+                h_ph=jnp.where(h_done, PH_NONE, s.h_ph),
+                r_ph=jnp.where(robot_ev, PH_NONE, s.r_ph),
+                h_eta=jnp.where(h_done, INF, s.h_eta),
+                r_pass_start=jnp.where(robot_ev, INF, s.r_pass_start),
+                r_pass_end=jnp.where(robot_ev, INF, s.r_pass_end),
+                red_margin=jnp.where((place | hret) & busy, jnp.minimum(s.red_margin, dist), s.red_margin),
+            )
         return s._replace(
+            **phys,
             t=t_new,
             status=jnp.int32(status),
             spot_state=state,
@@ -376,6 +486,151 @@ class Engine:
             log=log,
             n_log=n_log,
         )
+
+    # -------------------------------------------------------- physics (mjx)
+    def _physics(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
+        """Advance one episode's agents: one control period if one walks, else to the next dwell end.
+
+        Then apply what happened: arrivals start dwells, ended dwells start
+        legs, a human back at SA places or removes unless the busy robot is
+        inside its SA zone (then it waits, re-checking every period), and an
+        action whose phases are over is marked due (``h_end`` / ``r_end`` =
+        t) for ``_next_event``.
+        """
+        d = self.dyn
+        busy = s.r_phase == R_BUSY
+        h_walk = (s.h_ph == HP_OUT) | (s.h_ph == HP_BACK)
+        r_walk = busy & ((s.r_ph == RP_OUT) | (s.r_ph == RP_BACK))
+        moving = h_walk | r_walk
+        h_timed = (s.h_ph == HP_TABLET) | (s.h_ph == HP_HANDLE)
+        r_timed = busy & ((s.r_ph == RP_PRE) | (s.r_ph == RP_AWAY) | (s.r_ph == RP_POST))
+        nxt = jnp.minimum(jnp.where(h_timed, s.h_timer, NO_TICK), jnp.where(r_timed, s.r_timer, NO_TICK))
+        skip_to = jnp.where(nxt == NO_TICK, s.tick, jnp.maximum(nxt, s.tick))
+        tick = jnp.where(moving, s.tick + 1, skip_to)
+        t_new = d.time_of(tick)
+        dt = t_new - s.t
+
+        walk = jnp.stack([h_walk, r_walk])
+        place = jnp.stack([s.h_place, s.r_place])
+        leg = jnp.stack([jnp.where(s.h_ph == HP_BACK, 1, 0), jnp.where(s.r_ph == RP_BACK, 1, 0)])
+        cap = jnp.stack([d.human_cap(ep.human.speed), d.robot_cap()])
+        qpos1, qvel1, k1, arrived, speed = d.control_step(s.qpos, s.qvel, walk, place, leg,
+                                                          jnp.stack([s.h_k, s.r_k]), cap)
+        qpos = jnp.where(moving, qpos1, s.qpos)
+        qvel = jnp.where(moving, d.stop(qvel1, arrived), s.qvel)
+        arrived = arrived & moving
+        moved = jnp.linalg.norm((qpos - s.qpos)[d.qpos_adr], axis=-1)
+
+        # Human.
+        h_ph = s.h_ph
+        h_timer = s.h_timer
+        h_out_arr = (h_ph == HP_OUT) & arrived[0]
+        h_ph = jnp.where(h_out_arr, HP_HANDLE, h_ph)
+        h_timer = jnp.where(h_out_arr, tick + s.h_dwell, h_timer)
+        h_ph = jnp.where((h_ph == HP_BACK) & arrived[0], HP_AT_SA, h_ph)
+        h_due = (h_ph == s.h_ph) & h_timed & (s.h_timer <= tick)
+        h_ph = jnp.where(h_due & (s.h_ph == HP_HANDLE), HP_BACK, h_ph)
+        h_ph = jnp.where(h_due & (s.h_ph == HP_TABLET), HP_READY, h_ph)
+        red = busy & d.robot_in_zone(qpos)
+        h_ph = jnp.where((h_ph == HP_AT_SA) & ~red, HP_READY, h_ph)
+        h_k = jnp.where(h_out_arr | (h_due & (s.h_ph == HP_HANDLE)), 0, jnp.where(h_walk, k1[0], s.h_k))
+
+        # Robot.
+        ret = s.r_act == task.R_RETURN
+        r_ph = s.r_ph
+        r_timer = s.r_timer
+        r_out_arr = (r_ph == RP_OUT) & arrived[1]
+        r_back_arr = (r_ph == RP_BACK) & arrived[1]
+        r_ph = jnp.where(r_out_arr, RP_AWAY, r_ph)
+        r_timer = jnp.where(r_out_arr, tick + s.r_dwell, r_timer)
+        r_ph = jnp.where(r_back_arr, jnp.where(ret, RP_READY, RP_POST), r_ph)
+        # Placing at SA ends at the action's nominal end (the dwell absorbs the stepped travel's deviation).
+        r_timer = jnp.where(r_back_arr, jnp.maximum(s.r_end_tick, tick), r_timer)
+        r_due = (r_ph == s.r_ph) & r_timed & (s.r_timer <= tick)
+        r_ph = jnp.where(r_due & (s.r_ph == RP_PRE), RP_OUT, r_ph)
+        r_ph = jnp.where(r_due & (s.r_ph == RP_AWAY), RP_BACK, r_ph)
+        r_ph = jnp.where(r_due & (s.r_ph == RP_POST), RP_READY, r_ph)
+        r_k = jnp.where(r_out_arr | r_due, 0, jnp.where(r_walk, k1[1], s.r_k))
+        r_ready = busy & (r_ph == RP_READY) & (s.r_ph != RP_READY)
+        # The robot's stays in its SA zone, from its simulated position.
+        in0, in1 = d.robot_in_zone(s.qpos), d.robot_in_zone(qpos)
+        leave = busy & in0 & ~in1
+        enter = busy & ~in0 & in1
+        r_sa_end = jnp.where(leave & ret, t_new, s.r_sa_end)
+        r_pass_end = jnp.where(leave & ~ret, t_new, s.r_pass_end)
+        r_sa_start = jnp.where(enter & ~ret, t_new, s.r_sa_start)
+        r_pass_start = jnp.where(enter & ret, t_new, s.r_pass_start)
+        r_sa_end = jnp.where(r_ready & ~ret, t_new, r_sa_end)
+        r_pass_end = jnp.where(r_ready & ret, t_new, r_pass_end)
+
+        speed = jnp.where(moving, speed, 0.0)
+        clear = d.clearance(qpos)
+        return s._replace(
+            t=t_new,
+            tick=tick,
+            status=jnp.where(t_new > self.timeout, task.TIMEOUT, s.status).astype(jnp.int32),
+            qpos=qpos,
+            qvel=qvel,
+            h_ph=h_ph.astype(jnp.int32),
+            h_k=h_k.astype(jnp.int32),
+            h_timer=h_timer,
+            h_end=jnp.where(h_ph == HP_READY, t_new, s.h_end),
+            r_ph=r_ph.astype(jnp.int32),
+            r_k=r_k.astype(jnp.int32),
+            r_timer=r_timer,
+            r_end=jnp.where(r_ready, t_new, s.r_end),
+            r_sa_start=r_sa_start,
+            r_sa_end=r_sa_end,
+            r_pass_start=r_pass_start,
+            r_pass_end=r_pass_end,
+            h_idle=s.h_idle + jnp.where(s.h_act == task.H_NONE, dt, 0.0),
+            r_idle=s.r_idle + jnp.where((s.r_phase == R_IDLE) | (s.r_phase == R_WAIT_FIRST), dt, 0.0),
+            h_red_wait=s.h_red_wait + jnp.where(s.h_ph == HP_AT_SA, dt, 0.0),
+            h_travel=s.h_travel + moved[0],
+            r_travel=s.r_travel + moved[1],
+            min_clear=jnp.minimum(s.min_clear, clear),
+            h_vmax=jnp.maximum(s.h_vmax, speed[0]),
+            r_vmax=jnp.maximum(s.r_vmax, speed[1]),
+            n_steps=s.n_steps + moving,
+            n_skips=s.n_skips + (~moving & (tick > s.tick)),
+        )
+
+    def _kind(self, s: EpisodeState) -> jax.Array:
+        """What an episode does this iteration (mjx): 0 human decision, 1 event, 2 physics."""
+        decide = (s.h_act == task.H_NONE) & ~s.h_waiting
+        th = jnp.where(s.h_act != task.H_NONE, s.h_end, INF)
+        tr = jnp.where(s.r_phase == R_BUSY, s.r_end, INF)
+        due = jnp.minimum(th, tr) <= s.t
+        # Nothing in progress: the event step ends the episode as stuck.
+        idle = (s.h_ph == PH_NONE) & ~((s.r_phase == R_BUSY) & (s.r_ph != PH_NONE))
+        return jnp.where(decide, 0, jnp.where(due | idle, 1, 2))
+
+    def _advance_batch(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
+        """The mjx round loop over the whole batch.
+
+        Each iteration every running episode does one of: a human decision,
+        an event (an action ends), or physics (one control period or a skip
+        to the end of the next dwell). Each of the three is computed only if
+        some episode of the batch needs it (a batch-level ``lax.cond``, a
+        real branch); inside it every episode computes it and the ones that
+        did not ask keep their state (``where``): SIMD work is not saved per
+        episode, only per batch.
+        """
+        vm = jax.vmap(self._kind)
+        steps = ((0, jax.vmap(self._human_decides)), (1, jax.vmap(self._next_event)), (2, jax.vmap(self._physics)))
+
+        def active(s):
+            return (s.status == task.RUNNING) & (s.r_phase != R_NEEDS_PLAN)
+
+        def body(s):
+            act = active(s)
+            kind = vm(s)
+            for k, fn in steps:
+                m = act & (kind == k)
+                s = jax.lax.cond(m.any(), lambda s, m=m, fn=fn: _tree_where(m, fn(ep, s), s), lambda s: s, s)
+            return s
+
+        return jax.lax.while_loop(lambda s: active(s).any(), body, s)
 
     def _step(self, ep, s):
         decide = (s.h_act == task.H_NONE) & ~s.h_waiting
@@ -402,7 +657,8 @@ class Engine:
 
     def _view(self, ep: EpisodeParams, s: EpisodeState) -> DecisionView:
         hs = self._human_busy_spot(s)
-        remaining = jnp.where(s.h_act != task.H_NONE, jnp.maximum(s.h_end - s.t, 0.0), 0.0)
+        end = s.h_eta if self.physical else s.h_end  # mjx: the nominal end (its real end is not known yet)
+        remaining = jnp.where(s.h_act != task.H_NONE, jnp.maximum(end - s.t, 0.0), 0.0)
         return DecisionView(
             pending=(s.status == task.RUNNING) & (s.r_phase == R_NEEDS_PLAN),
             spot_state=s.spot_state,
@@ -462,26 +718,55 @@ class Engine:
                 jnp.zeros(task.N_SPOTS),
                 jnp.full(task.N_SPOTS, jnp.nan),
                 jnp.full(task.N_SPOTS, jnp.nan),
+                jnp.full(task.N_SPOTS, jnp.nan),
+                jnp.full(task.N_SPOTS, jnp.nan),
             ],
             axis=1,
         )
         log, n_log = _log_rows(s.log, s.n_log, instant, reject | assign)
+        start = has & physical
+        if self.physical:
+            place, d_nominal, away, sa = self.dyn.robot_plan(action, spot, k_dur)
+            ret = action == task.R_RETURN
+            r_ticks = self.dyn.ticks(sa)
+            phys = dict(
+                r_ph=jnp.where(start, jnp.where(ret, RP_PRE, RP_OUT), s.r_ph).astype(jnp.int32),
+                r_place=jnp.where(start, place, s.r_place).astype(jnp.int32),
+                r_k=jnp.where(start, 0, s.r_k).astype(jnp.int32),
+                r_timer=jnp.where(start, s.tick + r_ticks, s.r_timer),
+                r_dwell=jnp.where(start, self.dyn.ticks(away), s.r_dwell),
+                r_sa_ticks=jnp.where(start, r_ticks, s.r_sa_ticks),
+                r_end_tick=jnp.where(start, s.tick + self.dyn.ticks(d_nominal), s.r_end_tick),
+                r_pass_start=jnp.where(start, jnp.where(ret, INF, s.t), s.r_pass_start),
+                r_pass_end=jnp.where(start, INF, s.r_pass_end),
+            )
+            r_end = jnp.where(start, INF, s.r_end)
+            sa_start = jnp.where(start, jnp.where(ret, s.t, INF), s.r_sa_start)
+            sa_end = jnp.where(start, INF, s.r_sa_end)
+            r_travel = s.r_travel  # measured step by step
+        else:
+            phys = {}
+            r_end = jnp.where(start, s.t + dur, s.r_end)
+            sa_start = jnp.where(start, s.t + sa0, s.r_sa_start)
+            sa_end = jnp.where(start, s.t + sa1, s.r_sa_end)
+            r_travel = s.r_travel + jnp.where(has, self.dyn.robot_travel(action, spot), 0.0)
         return s._replace(
+            **phys,
             key=jnp.where(has, key, s.key),
             spot_state=state,
             robot_stock=robot_stock,
             r_phase=jnp.where(has, new_phase, s.r_phase),
             r_act=jnp.where(has, action, s.r_act),
             r_spot=jnp.where(has & physical, spot, s.r_spot),
-            r_end=jnp.where(has & physical, s.t + dur, s.r_end),
+            r_end=r_end,
             r_start=jnp.where(has & physical, s.t, s.r_start),
             log=log,
             n_log=n_log,
-            r_sa_start=jnp.where(has & physical, s.t + sa0, s.r_sa_start),
-            r_sa_end=jnp.where(has & physical, s.t + sa1, s.r_sa_end),
+            r_sa_start=sa_start,
+            r_sa_end=sa_end,
             h_waiting=jnp.where(has, False, s.h_waiting),
             n=n,
-            r_travel=s.r_travel + jnp.where(has, self.dyn.robot_travel(action, spot), 0.0),
+            r_travel=r_travel,
             traj_t=s.traj_t.at[k].set(jnp.where(in_range, s.t, s.traj_t[k])),
             traj_pf=s.traj_pf.at[k].set(jnp.where(in_range, p_f, s.traj_pf[k])),
             traj_pe=s.traj_pe.at[k].set(jnp.where(in_range, p_e, s.traj_pe[k])),
@@ -491,6 +776,14 @@ class Engine:
 
 def _row(*values):
     return jnp.stack([jnp.asarray(v, jnp.float32) for v in values])
+
+
+def _tree_where(mask, new, old):
+    """Per-episode select over a batched pytree: ``new`` where ``mask`` (B,), else ``old``."""
+    def sel(x, y):
+        return jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y)
+
+    return jax.tree.map(sel, new, old)
 
 
 def _log_rows(log, n_log, rows, mask):

@@ -59,6 +59,12 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
         "human_red_wait_s": np.asarray(final.h_red_wait, float)[keep],
         "human_travel_m": np.asarray(final.h_travel, float)[keep],
         "robot_travel_m": np.asarray(final.r_travel, float)[keep],
+        # Physical measures (dynamics=mjx; NaN under event): every control period of the episode.
+        "min_clearance_m": np.asarray(final.min_clear, float)[keep],
+        "human_max_speed_mps": np.asarray(final.h_vmax, float)[keep],
+        "robot_max_speed_mps": np.asarray(final.r_vmax, float)[keep],
+        "red_light_margin_m": np.asarray(final.red_margin, float)[keep],
+        "n_physics_steps": np.asarray(final.n_steps)[keep],
         "cache_hits": host["cache_hits"],
         "n_fallback_plans": host["fallbacks"],
         "final_p_f": b_f @ np.asarray(est.grid_f),

@@ -15,6 +15,8 @@ from hrcsim import task
 PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
 DYNAMICS = ("event", "mjx")
 ROBOT_DURATIONS = ("nominal", "measured")
+MAX_CONTROL_PERIOD_S = 0.2  # mjx: the human servo constant (0.2 s); coarser periods skip the 5 cm arrival band
+MAX_ROBOT_SPEED_MPS = 1.0  # mjx: the robot base's per-axis ctrlrange in the scene
 
 
 class ConfigError(ValueError):
@@ -124,6 +126,12 @@ def check(cfg) -> None:
     if cfg.dynamics.name not in DYNAMICS:
         e.append(f"dynamics.name={cfg.dynamics.name!r}: allowed: {list(DYNAMICS)}")
     _nonneg(e, "dynamics.duration_noise", cfg.dynamics.duration_noise)
+    dy = cfg.dynamics
+    if not (0 < dy.control_period_s <= MAX_CONTROL_PERIOD_S):
+        e.append(f"dynamics.control_period_s={dy.control_period_s!r}: allowed: 0 < value <= {MAX_CONTROL_PERIOD_S}")
+    if not (0 < dy.robot_speed_mps <= MAX_ROBOT_SPEED_MPS):
+        e.append(f"dynamics.robot_speed_mps={dy.robot_speed_mps!r}: allowed: 0 < value <= {MAX_ROBOT_SPEED_MPS}")
+    _positive(e, "dynamics.red_light_zone_m", dy.red_light_zone_m)
 
     _positive(e, "episode.timeout_s", cfg.episode.timeout_s)
     _int_at_least(e, "episode.max_decisions", cfg.episode.max_decisions, 1)

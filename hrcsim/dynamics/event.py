@@ -20,6 +20,7 @@ MIN_NOISE_FACTOR = 0.1  # keeps a noisy duration positive
 
 class EventDynamics:
     name = "event"
+    physical = False  # the engine jumps from event to event (no stepped agents)
 
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg):
         self.human_trip = jnp.asarray(scenario.human_trip_m, jnp.float32)

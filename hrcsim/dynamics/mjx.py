@@ -1,20 +1,18 @@
-"""MuJoCo dynamics: travel times and the red light from the MJX room scene.
+"""MuJoCo dynamics: both agents stepped in MJX inside the engine's jitted round loop.
 
 The room (``hrcsim/assets/room.xml``) has the human and the robot base on
-planar joints with velocity actuators capped at their speeds. Before a batch
-starts, the human's round trips to HT1 and HT2 are simulated in MJX at every
-distinct human speed of the batch (one vmapped call), and the robot's trips
-to RT1, RT2 and the conveyor once per run. Inside the jitted rounds an
-action then lasts its simulated travel plus the nominal handling (human:
-d_handle / speed; robot: the rest of its configured action time, picking and
-placing), and the red light is on while the simulated robot is inside its
-shared-area zone.
+planar joints with velocity actuators. The engine keeps each episode's
+physical state (qpos, qvel of both agents) in its ``EpisodeState`` and, when
+an agent walks, calls ``control_step``: one control period (one controller
+update and one ``mjx.step`` of the stripped 3-body model, whose timestep is
+the control period ``dynamics.control_period_s``). Dwell phases (handling,
+picking, placing, the tablet) are not stepped: nothing moves, so the engine
+jumps to the end of the next dwell. Every timer is an integer number of
+control periods, so all of an episode's events fall on one time grid.
 
-Simplification, stated: the paths are fixed and every trip starts at a stand
-point, so a trip's duration depends only on the agent, the place and the
-speed. hrcsim therefore simulates each distinct trip once instead of
-stepping MJX inside the event loop; the two agents' work areas do not
-overlap in the default layout (clearance >= 1.2 m by construction).
+This module gives the engine the static pieces (model, legs, tables by
+color, dwell lengths in periods) and the per-step physics; the phase logic
+(what an agent does next) lives in ``hrcsim.engine``.
 """
 
 from __future__ import annotations
@@ -22,69 +20,145 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from mujoco import mjx
 
 from hrcsim import task
+from hrcsim.dynamics import mjx_trip
 from hrcsim.dynamics import room as room_lib
 from hrcsim.dynamics.event import EventDynamics
 
 HUMAN_TABLE_INDEX = {"HT1": 0, "HT2": 1}
 ROBOT_PLACE_INDEX = {"RT1": 0, "RT2": 1, "conveyor": 2}
+OUTBOUND, BACK = 0, 1  # leg index of a round trip (SA -> place, place -> SA)
 
 
 class MjxDynamics(EventDynamics):
     name = "mjx"
+    physical = True  # the engine steps the agents (the event backend is not physical)
 
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg):
         super().__init__(scenario, human_cfg, robot_cfg, dynamics_cfg)
-        from hrcsim.dynamics.mjx_trip import TripSim
+        self.period = float(dynamics_cfg.control_period_s)
+        self.robot_speed = float(dynamics_cfg.robot_speed_mps)
+        self.zone = float(dynamics_cfg.red_light_zone_m)
+        room = room_lib.load()
+        # The model step is the control period: one control per mjx.step.
+        room.sim_model.opt.timestep = self.period
+        room.model.opt.timestep = self.period
+        self.room = room
+        self.sim = mjx_trip.TripSim(room)
+        self.mx = self.sim.mx
+        self._home = self.sim.home()
+        self.home_qpos = jnp.asarray(self._home.qpos, jnp.float32)
+        self.home_qvel = jnp.zeros_like(self._home.qvel)
+        self.params = self.sim.params  # per agent TripParams
+        self.qpos_adr = jnp.asarray(room.qpos_adr)
+        self.qvel_adr = jnp.asarray(room.qvel_adr)
+        self.ctrl_adr = jnp.asarray(room.ctrl_adr)
+        self.radius = jnp.asarray(room.radius, jnp.float32)
+        self.ctrl_max = np.asarray(room.ctrl_max, np.float32)
+        self.robot_sa = jnp.asarray(room.stand(room_lib.ROBOT, room_lib.SA), jnp.float32)
 
-        self.sim = TripSim()
-        home = self.sim.home()
-        self._home = home
-        robot = jax.jit(
-            lambda place: self.sim.round_trip(home, jnp.int32(room_lib.ROBOT), place, jnp.float32(room_lib.ROBOT_SPEED_MPS))
-        )
+        # Where each color is fetched from: human table (HT1/HT2), robot table (RT1/RT2).
+        self.human_place = jnp.asarray(
+            np.where(np.asarray(scenario.human_far), HUMAN_TABLE_INDEX["HT2"], HUMAN_TABLE_INDEX["HT1"]), jnp.int32)
+        self.robot_place = jnp.asarray(
+            np.where(np.asarray(scenario.robot_far), ROBOT_PLACE_INDEX["RT2"], ROBOT_PLACE_INDEX["RT1"]), jnp.int32)
+
+        # The robot's simulated round trip per place (RT1, RT2, conveyor), for the dwell that
+        # keeps its nominal action time: dwell = action time - SA dwell - travel.
+        home = self._home
+        robot = jax.jit(lambda place: self.sim.round_trip(
+            home, jnp.int32(room_lib.ROBOT), place, jnp.float32(self.robot_speed)))
         trips = [jax.device_get(robot(jnp.int32(p))) for p in range(len(ROBOT_PLACE_INDEX))]
         self.robot_trip_s = np.array([float(t.duration_s) for t in trips])
-        # Time inside the SA zone at the start (leaving) and at the end (approaching) of a trip.
-        self.robot_leave_s = np.array([float(t.leave_s) for t in trips])
-        self.robot_approach_s = np.array([float(t.duration_s - t.enter_s) for t in trips])
         self.robot_trip_m = np.array([float(t.path_length) for t in trips])
-        far = np.asarray(scenario.robot_far)
-        place = np.where(far, ROBOT_PLACE_INDEX["RT2"], ROBOT_PLACE_INDEX["RT1"])  # by color
-        self.color_place = jnp.asarray(place)
-        self.human_table = np.where(np.asarray(scenario.human_far), HUMAN_TABLE_INDEX["HT2"], HUMAN_TABLE_INDEX["HT1"])
-        self._human_trips = jax.jit(
-            jax.vmap(
-                lambda table, speed: self.sim.round_trip(home, jnp.int32(room_lib.HUMAN), table, speed).duration_s
-            )
-        )
+        # Tail lengths of every leg, for the controller's speed profile.
+        legs, n_legs = np.asarray(self.sim.legs), np.asarray(self.sim.n_legs)
+        tails = np.zeros(legs.shape[:-1], np.float32)
+        for idx in np.ndindex(*legs.shape[:3]):
+            tails[idx] = np.asarray(mjx_trip._tail_lengths(jnp.asarray(legs[idx]), jnp.int32(n_legs[idx])))
+        self.legs, self.n_legs, self.tails = self.sim.legs, self.sim.n_legs, jnp.asarray(tails)
 
-    def episode_data(self, speed):
-        """(B, 4) simulated human round-trip seconds per block color (one MJX trip per distinct speed)."""
-        speed = np.asarray(speed, np.float32)
-        uniq, inv = np.unique(speed, return_inverse=True)
-        n_tables = len(HUMAN_TABLE_INDEX)
-        tables = np.tile(np.arange(n_tables), len(uniq)).astype(np.int32)
-        speeds = np.repeat(uniq, n_tables)
-        d = np.asarray(jax.device_get(self._human_trips(jnp.asarray(tables), jnp.asarray(speeds))))
-        by_table = d.reshape(len(uniq), n_tables)
-        return by_table[inv][:, self.human_table]
+    # ------------------------------------------------------------ time grid
+    def ticks(self, seconds) -> jax.Array:
+        """Control periods nearest to ``seconds`` (>= 0)."""
+        return jnp.maximum(jnp.round(jnp.asarray(seconds, jnp.float32) / self.period), 0).astype(jnp.int32)
 
-    def robot_timing(self, act, spot, key):
+    def time_of(self, tick) -> jax.Array:
+        return tick.astype(jnp.float32) * jnp.float32(self.period)
+
+    # ------------------------------------------------------- action set-up
+    def human_place_of(self, color):
+        return self.human_place[jnp.maximum(color, 0)]
+
+    def human_handle_s(self, speed, key):
+        """Handling dwell (picking, scanning, placing) of a physical human action."""
+        return self._noisy(self.d_handle / speed, key)
+
+    def robot_plan(self, act, spot, key):
+        """(place, action time, dwell at the table or conveyor, dwell at SA) of a robot action, in seconds.
+
+        The dwell away from SA is the action time less the SA dwell and the
+        simulated round trip from the stand point (``robot_trip_s``), so that
+        the robot keeps the action times of ``robot.durations``. The stepped
+        trip differs from that estimate by a few control periods (a trip
+        starts up to 5 cm off its stand point, arrival falls on the grid);
+        the engine lets the dwell at SA of a placement end at the nominal end
+        of the action, so placements keep their times exactly.
+        """
         d, _, _ = super().robot_timing(act, spot, key)
         s = jnp.maximum(spot, 0)
         ret = act == task.R_RETURN
-        place = jnp.where(ret, ROBOT_PLACE_INDEX["conveyor"], self.color_place[self.colors[s]])
-        leave = jnp.asarray(self.robot_leave_s, jnp.float32)[place]
-        approach = jnp.asarray(self.robot_approach_s, jnp.float32)[place]
-        dwell = jnp.minimum(self.sa_dwell, d)
-        # Returning: remove the block at SA, then leave the zone; placing: enter the zone, then place.
-        sa_start = jnp.where(ret, 0.0, jnp.maximum(d - dwell - approach, 0.0))
-        sa_end = jnp.where(ret, jnp.minimum(dwell + leave, d), d)
-        return d, sa_start, sa_end
+        place = jnp.where(ret, ROBOT_PLACE_INDEX["conveyor"], self.robot_place[self.colors[s]])
+        sa = jnp.minimum(self.sa_dwell, d)
+        away = jnp.maximum(d - sa - jnp.asarray(self.robot_trip_s, jnp.float32)[place], 0.0)
+        return place, d, away, sa
 
-    def robot_travel(self, act, spot):
-        s = jnp.maximum(spot, 0)
-        place = jnp.where(act == task.R_RETURN, ROBOT_PLACE_INDEX["conveyor"], self.color_place[self.colors[s]])
-        return jnp.where(act == task.R_NONE, 0.0, jnp.asarray(self.robot_trip_m, jnp.float32)[place])
+    def human_cap(self, speed):
+        return jnp.minimum(speed, self.ctrl_max[room_lib.HUMAN])
+
+    def robot_cap(self):
+        return jnp.float32(min(self.robot_speed, float(self.ctrl_max[room_lib.ROBOT])))
+
+    # -------------------------------------------------------------- physics
+    def positions(self, qpos):
+        """(2, 2) xy of human and robot."""
+        return qpos[self.qpos_adr]
+
+    def clearance(self, qpos):
+        p = self.positions(qpos)
+        return mjx_trip.clearance(p[0], p[1], self.radius[0], self.radius[1])
+
+    def robot_in_zone(self, qpos):
+        return mjx_trip.red_light_on(self.positions(qpos)[room_lib.ROBOT], self.robot_sa, self.zone)
+
+    def control_step(self, qpos, qvel, walk, place, leg, k, cap):
+        """One control period of both agents.
+
+        ``walk`` (2,) bool: which agents follow a leg (the others get a zero
+        command and, being at rest, stay put); ``place``, ``leg``, ``k`` (2,)
+        int: the leg of ``legs[agent, place, leg]`` and its current waypoint;
+        ``cap`` (2,) speed caps. Returns (qpos, qvel, k, arrived (2,), speed (2,)).
+        """
+        data = self._home.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros_like(self._home.ctrl))
+        wps, ns, new_k = [], [], []
+        for a in (room_lib.HUMAN, room_lib.ROBOT):
+            wp = self.legs[a, place[a], leg[a]]
+            n = self.n_legs[a, place[a], leg[a]]
+            tail = self.tails[a, place[a], leg[a]]
+            moved, ka = mjx_trip._control(data, wp, n, tail, k[a], cap[a], self.params[a])
+            ctrl = jnp.where(walk[a], moved.ctrl, data.ctrl)
+            data = data.replace(ctrl=ctrl)
+            wps.append((wp, n))
+            new_k.append(jnp.where(walk[a], ka, k[a]))
+        data = mjx.step(self.mx, data)
+        arrived = jnp.stack([
+            walk[a] & mjx_trip._arrived(data, wps[a][0], wps[a][1], new_k[a], self.params[a]) for a in (0, 1)])
+        speed = jnp.stack([mjx_trip.agent_speed(data, self.params[a]) for a in (0, 1)])
+        return data.qpos, data.qvel, jnp.stack(new_k), arrived, speed
+
+    def stop(self, qvel, agent_mask):
+        """``qvel`` with the agents in ``agent_mask`` (2,) at rest (an agent stops at its stand point)."""
+        m = jnp.zeros(qvel.shape, bool).at[self.qvel_adr.reshape(-1)].set(jnp.repeat(agent_mask, 2))
+        return jnp.where(m, 0.0, qvel)
