@@ -6,7 +6,7 @@
     hrcsim replay data=PATH out=PATH   real study sessions through the estimator
     hrcsim sweep FILE [overrides]      the cells of a sweep file (sweeps/*.yaml), resumable
     hrcsim report DIR                  tables, findings and figures of a sweep folder
-    hrcsim render [overrides]    one episode's timeline (Gantt chart) and belief trajectory
+    hrcsim render [overrides]    one episode: Gantt chart, beliefs, room pictures (frames/*.png, room.gif)
 
 ``run`` and ``study`` are Hydra applications (``--help``, ``-m``, ``--cfg``
 work as usual); ``offline`` composes the same config without a run folder.
@@ -183,11 +183,20 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
 
 
 def task_render(cfg) -> None:
-    """One episode of the configured cell: Gantt chart, belief trajectory and action log."""
+    """One episode of the configured cell: Gantt chart, beliefs, action log and room pictures (docs/render.md)."""
     obj = _prepare(cfg)
+    pictures = obj.render.frames or obj.render.gif
+    from hrcsim import render
+
+    backend = ""
+    if pictures:
+        try:  # before anything imports mujoco: the GL backend is fixed at import
+            backend = render.select_gl_backend()
+        except render.RenderError as exc:
+            _fail(str(exc))
     import numpy as np
 
-    from hrcsim import population, results, simulate, timeline
+    from hrcsim import population, results, scenario, simulate, timeline
 
     cell = population.cell_from_config(obj.human, obj.planner)
     k = int(obj.episode_index)
@@ -209,6 +218,24 @@ def task_render(cfg) -> None:
     print(title)
     for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet"):
         print(f"  wrote {out / name}")
+    if not pictures:
+        return
+    scen = scenario.build(obj.scenario, obj.robot)
+    try:
+        pics = render.render_episode(
+            r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
+            robot_speed=getattr(obj.dynamics, "robot_speed_mps", None),
+            red_light_zone_m=getattr(obj.dynamics, "red_light_zone_m", None),
+        )
+    except render.RenderError as exc:
+        _fail(str(exc))
+    period = np.diff(pics.times).min() if len(pics.times) > 1 else 0.0
+    print(f"  rendered {len(pics.times)} frames every {period:.2f} s of sim time up to {pics.times[-1]:.1f} s "
+          f"(MuJoCo renderer, MUJOCO_GL={pics.backend or 'default'})")
+    if pics.frames:
+        print(f"  wrote {out / 'frames'}/frame_0000.png .. {pics.frames[-1].name}")
+    if pics.gif:
+        print(f"  wrote {pics.gif}")
 
 
 def task_study(cfg) -> None:

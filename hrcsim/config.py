@@ -158,6 +158,19 @@ class StudyConfig:
 
 
 @dataclass
+class RenderConfig:
+    """Pictures of one episode written by ``hrcsim render`` (docs/render.md)."""
+
+    frame_period_s: float = 2.0  # sim time between frames (rounded up to whole model steps)
+    max_frames: int = 400  # at most this many frames; a longer episode gets a longer period
+    t_end_s: Optional[float] = None  # render up to this sim time; None = the whole episode
+    height: int = 560  # pixels of the room view (the frame is at least as tall; its width follows)
+    fps: float = 10.0  # playback rate of room.gif
+    frames: bool = True  # write frames/frame_NNNN.png
+    gif: bool = True  # write room.gif
+
+
+@dataclass
 class RunConfig:
     """Top-level config of ``hrcsim run``."""
 
@@ -171,6 +184,7 @@ class RunConfig:
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     study: StudyConfig = field(default_factory=StudyConfig)
     population: PopulationConfig = field(default_factory=PopulationConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
     n_humans: int = 200
     seed: int = 0
     batch_size: int = 4096  # episodes advanced together; results do not depend on it

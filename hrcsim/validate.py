@@ -139,5 +139,23 @@ def check(cfg) -> None:
     _int_at_least(e, "n_humans", cfg.n_humans, 1)
     _int_at_least(e, "batch_size", cfg.batch_size, 1)
     _int_at_least(e, "seed", cfg.seed, 0)
+    _int_at_least(e, "episode_index", cfg.episode_index, 0)
+    _check_render(e, cfg.render)
     if e:
         raise ConfigError("invalid configuration:\n  " + "\n  ".join(e))
+
+
+RENDER_HEIGHT_PX = (120, 2160)
+RENDER_MAX_FPS = 100.0  # a GIF frame lasts at least 10 ms
+
+
+def _check_render(e: list, r) -> None:
+    _positive(e, "render.frame_period_s", r.frame_period_s)
+    _int_at_least(e, "render.max_frames", r.max_frames, 1)
+    if r.t_end_s is not None:
+        _positive(e, "render.t_end_s", r.t_end_s)
+    lo, hi = RENDER_HEIGHT_PX
+    if not isinstance(r.height, int) or isinstance(r.height, bool) or not lo <= r.height <= hi:
+        e.append(f"render.height={r.height!r}: must be an integer number of pixels in [{lo}, {hi}]")
+    if not isinstance(r.fps, (int, float)) or isinstance(r.fps, bool) or not 0 < r.fps <= RENDER_MAX_FPS:
+        e.append(f"render.fps={r.fps!r}: must be a number in (0, {RENDER_MAX_FPS:g}] (frames per second)")
