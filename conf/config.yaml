@@ -7,6 +7,7 @@ defaults:
   - dynamics: event
   - solver: cpsat
   - population: cell
+  - render: default
   - _self_
 
 n_humans: 200

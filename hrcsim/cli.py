@@ -229,7 +229,7 @@ def task_render(cfg) -> None:
         )
     except render.RenderError as exc:
         _fail(str(exc))
-    period = np.diff(pics.times).min() if len(pics.times) > 1 else 0.0
+    period = pics.times[1] - pics.times[0] if len(pics.times) > 1 else 0.0
     print(f"  rendered {len(pics.times)} frames every {period:.2f} s of sim time up to {pics.times[-1]:.1f} s "
           f"(MuJoCo renderer, MUJOCO_GL={pics.backend or 'default'})")
     if pics.frames:

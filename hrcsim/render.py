@@ -51,7 +51,7 @@ TILE_WHITE = 0.5  # tile colour = TILE_WHITE * white + (1 - TILE_WHITE) * patter
 ROOM_VIEW = (-2.7, 6.2, -7.35, 9.35)
 SA_VIEW = (-1.2, 1.45, -1.3, 1.3)
 SA_VIEW_WIDTH = 0.75  # close-up width as a fraction of the room view's height
-CAPTION_LINES = 9  # room for this many caption lines under the close-up
+CAPTION_LINES = 10  # room for this many caption lines under the close-up
 STEP_HOLD_S = 1e-6  # tolerance on logged times
 
 
@@ -312,9 +312,23 @@ class RoomRenderer:
         x = self.sa_origin[1] + 6
         step = int(getattr(self.font, "size", 11) * 1.3)
         for line in f.lines:
-            draw.text((x, top), line, fill=(0, 0, 0), font=self.font)
-            top += step
+            for part in _wrap(draw, line, self.font, self.sa_view.width_px - 12):
+                draw.text((x, top), part, fill=(0, 0, 0), font=self.font)
+                top += step
         return img
+
+
+def _wrap(draw, text: str, font, width: int) -> list:
+    """``text`` broken at spaces into lines no wider than ``width`` pixels (continuations indented)."""
+    lines, cur = [], ""
+    for word in text.split(" "):
+        trial = f"{cur} {word}" if cur else word
+        if cur and draw.textlength(trial, font=font) > width:
+            lines.append(cur)
+            cur = "   " + word
+        else:
+            cur = trial
+    return lines + [cur]
 
 
 def _font(size: int):
@@ -352,14 +366,29 @@ class _Act:
     wrong: bool
     sa_start: float
     sa_end: float
+    pass_start: float = float("nan")
+    pass_end: float = float("nan")
 
 
 def _acts(actions) -> list[_Act]:
     out = []
     for a in actions.itertuples():
         out.append(_Act(float(a.t_start), float(a.t_end), int(a.agent), int(a.act), int(a.spot), int(a.color),
-                        bool(a.wrong), float(a.sa_start), float(a.sa_end)))
+                        bool(a.wrong), float(a.sa_start), float(a.sa_end),
+                        float(getattr(a, "pass_start", np.nan)), float(getattr(a, "pass_end", np.nan))))
     return out
+
+
+def red_light_intervals(acts: list[_Act]) -> list[tuple[float, float]]:
+    """The logged red-light intervals: each robot action's shared-area stay and (mjx) its pass through the zone."""
+    out = []
+    for a in acts:
+        if a.agent != 1:
+            continue
+        for s, e in ((a.sa_start, a.sa_end), (a.pass_start, a.pass_end)):
+            if np.isfinite(s) and np.isfinite(e) and e > s:
+                out.append((s, e))
+    return sorted(out)
 
 
 class Replay:
@@ -396,7 +425,6 @@ class Replay:
             min(float(room_lib.ROBOT_SPEED_MPS if robot_speed is None else robot_speed), float(room.ctrl_max[1])),
         ])
         self.sa_stand_robot = room.stand(room_lib.ROBOT, room_lib.SA)
-        self._red_light_on = mjx_trip.red_light_on
         self.zone = mjx_trip.RED_LIGHT_ZONE_M if red_light_zone_m is None else float(red_light_zone_m)
         params = [mjx_trip.trip_params(room, a) for a in (room_lib.HUMAN, room_lib.ROBOT)]
         colors = task.COLORS
@@ -523,13 +551,17 @@ class Replay:
 
     # -- motion
     def run(self, times: np.ndarray):
-        """Step the room to each of ``times`` (ascending, seconds); yield (t, qpos, light_on)."""
+        """From t = 0, step the room to each of ``times`` (ascending, seconds); yield (t, qpos, light_on).
+
+        ``light_on``: t lies in a logged red-light interval (``red_light_intervals``).
+        """
         import mujoco
 
-        from hrcsim.dynamics import room as room_lib
-
         m, d = self.model, self.data
-        busy = [(a.t_start, a.t_end) for a in self.acts if a.agent == 1 and a.t_end > a.t_start + STEP_HOLD_S]
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self.room.home_qpos
+        mujoco.mj_forward(m, d)
+        lit = red_light_intervals(self.acts)
         idx = [0, 0]
         goal = [None, None]
         outbound = [False, False]
@@ -558,9 +590,7 @@ class Replay:
                 mujoco.mj_step(m, d)
                 step += 1
             t_now = step * self.dt
-            robot_xy = d.qpos[self.room.qpos_adr[room_lib.ROBOT]]
-            is_busy = any(s - STEP_HOLD_S <= t_now < e for s, e in busy)
-            light = bool(is_busy and bool(self._red_light_on(robot_xy, self.sa_stand_robot, self.zone)))
+            light = any(s - STEP_HOLD_S <= t_now < e for s, e in lit)
             yield t_now, d.qpos.copy(), light
 
     def _targets(self, goal, outbound):
@@ -628,7 +658,7 @@ def describe(a: _Act | None, agent: int, target) -> str:
         text = {
             task.R_DO: f"R1 spot {a.spot}: fetches {c}",
             task.R_DO_ASSIGNED: f"R4 spot {a.spot} (human's H2): {c}",
-            task.R_RETURN: f"R3 takes the wrong {c} block of spot {a.spot} to the conveyor",
+            task.R_RETURN: f"R3 spot {a.spot}: takes the wrong {c} block to the conveyor",
         }.get(a.act, f"action {a.act}")
     return f"{who}: {text}"
 

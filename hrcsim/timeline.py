@@ -2,11 +2,12 @@
 
 Rows, top to bottom: the human's tablet decisions (H2 assignments to the
 robot, a wrong colour named in red; H6 rejections), the human's actions, the
-red light (robot at the shared area), the robot's actions, and the robot's
-decisions (R2 assignments to the human, R6 rejections). Physical actions are
-bars coloured by the block carried; a wrong block placed (an error) is
-cross-hatched with a red edge; a return of a wrong block (a correction, R3 or
-H3) is striped with a dark edge.
+red light (the robot at the shared area or, with mjx dynamics, passing
+through its zone there), the robot's actions, and the robot's decisions (R2
+assignments to the human, R6 rejections). Physical actions are bars coloured
+by the block carried; a wrong block placed (an error) is cross-hatched with a
+red edge; a return of a wrong block (a correction, R3 or H3) is striped with
+a dark edge.
 """
 
 from __future__ import annotations
@@ -77,8 +78,11 @@ def gantt(actions: pd.DataFrame, title: str, path) -> None:
         if a.t_end - a.t_start >= min_label_w:
             ax.text((a.t_start + a.t_end) / 2, y, f"{label(a.agent, a.act)}\n{a.spot}", ha="center",
                     va="center", fontsize=6, bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.7))
-        if a.agent == AGENT_ROBOT and np.isfinite(a.sa_start):
-            ax.broken_barh([(a.sa_start, a.sa_end - a.sa_start)], (LIGHT_Y - 0.06, 0.12), facecolors="red")
+        if a.agent == AGENT_ROBOT:
+            # The shared-area stay and (mjx) the pass through the zone when driving off or arriving.
+            for s0, s1 in ((a.sa_start, a.sa_end), (getattr(a, "pass_start", np.nan), getattr(a, "pass_end", np.nan))):
+                if np.isfinite(s0) and np.isfinite(s1) and s1 > s0:
+                    ax.broken_barh([(s0, s1 - s0)], (LIGHT_Y - 0.06, 0.12), facecolors="red")
     decisions = actions[[(int(ag), int(ac)) in MARK for ag, ac in zip(actions.agent, actions.act)]]
     stagger = {}
     for a in decisions.sort_values("t_start").itertuples():

@@ -6,7 +6,15 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from hrcsim import cli, config
+from hrcsim import cli, config, render
+
+# MuJoCo fixes its GL backend when it is first imported (by any test module):
+# choose an offscreen one (EGL, else OSMesa) before that; test_render skips,
+# with the reason, when there is none.
+try:
+    render.select_gl_backend()
+except render.RenderError:
+    pass
 
 
 def compose_cfg(*overrides: str):

@@ -79,7 +79,7 @@ def test_unknown_command():
 
 def test_render_writes_gantt_and_beliefs(tmp_path):
     p = hrcsim("render", "human.p_follow=0.3", "human.p_error=0.4", "episode_index=2", f"out={tmp_path}",
-               "solver.processes=1")
+               "solver.processes=1", "render.frames=false", "render.gif=false")  # pictures: test_render.py
     assert p.returncode == 0, p.stderr
     for name in ("gantt.png", "beliefs.png", "actions.csv"):
         assert (tmp_path / name).stat().st_size > 0
