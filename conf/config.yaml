@@ -4,7 +4,7 @@ defaults:
   - scenario: kitting
   - human: cell
   - planner: adaptive
-  - dynamics: event
+  - dynamics: mjx  # SPEC §8 default; dynamics=event is the fast cross-check
   - solver: cpsat
   - population: cell
   - render: default

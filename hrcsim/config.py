@@ -129,6 +129,7 @@ class DynamicsConfig:
     control_period_s: float = 0.05
     robot_speed_mps: float = 0.4  # robot base speed cap (study planner: 20 s more for 8 m more)
     red_light_zone_m: float = 1.0  # red light while the busy robot is this close to its SA stand point
+    steps_per_iteration: int = 16  # physics operations per burst of the round loop (speed only)
 
 
 @dataclass

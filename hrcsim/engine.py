@@ -188,6 +188,7 @@ class Engine:
             colors=self.colors,
         )
         self.physical = bool(getattr(dynamics, "physical", False))
+        self.steps_per_iteration = int(getattr(dynamics, "steps_per_iteration", 1))
         if self.physical:
             self.advance = jax.jit(self._advance_batch)
         else:
@@ -608,27 +609,47 @@ class Engine:
     def _advance_batch(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
         """The mjx round loop over the whole batch.
 
-        Each iteration every running episode does one of: a human decision,
-        an event (an action ends), or physics (one control period or a skip
-        to the end of the next dwell). Each of the three is computed only if
-        some episode of the batch needs it (a batch-level ``lax.cond``, a
-        real branch); inside it every episode computes it and the ones that
-        did not ask keep their state (``where``): SIMD work is not saved per
-        episode, only per batch.
+        Each episode repeatedly does one of: a human decision, an event (an
+        action ends), or physics (one control period, or a skip to the end of
+        the next dwell), as ``_kind`` says. An outer iteration is a burst of
+        up to ``steps_per_iteration`` physics operations (for the episodes
+        that need physics; the others wait, masked), then one decision pass
+        and one event pass for the episodes that need them. Each pass runs
+        only if some episode of the batch needs it (a batch-level
+        ``lax.cond`` or loop condition: a real branch); inside a pass every
+        episode computes it and those that did not ask keep their state. The
+        sequence of operations of an episode, and so its result, does not
+        depend on the burst length or the batch.
         """
-        vm = jax.vmap(self._kind)
-        steps = ((0, jax.vmap(self._human_decides)), (1, jax.vmap(self._next_event)), (2, jax.vmap(self._physics)))
+        kind = jax.vmap(self._kind)
+        burst = self.steps_per_iteration
+        physics, decide, event = (jax.vmap(f) for f in (self._physics, self._human_decides, self._next_event))
 
         def active(s):
             return (s.status == task.RUNNING) & (s.r_phase != R_NEEDS_PLAN)
 
+        def needs(s, k):
+            return active(s) & (kind(s) == k)
+
+        def masked(fn, k):
+            def run(s):
+                m = needs(s, k)
+                return jax.lax.cond(m.any(), lambda s: _tree_where(m, fn(ep, s), s), lambda s: s, s)
+            return run
+
+        def burst_cond(c):
+            j, s = c
+            return (j < burst) & needs(s, 2).any()
+
+        def burst_body(c):
+            j, s = c
+            m = needs(s, 2)
+            return j + 1, _tree_where(m, physics(ep, s), s)
+
         def body(s):
-            act = active(s)
-            kind = vm(s)
-            for k, fn in steps:
-                m = act & (kind == k)
-                s = jax.lax.cond(m.any(), lambda s, m=m, fn=fn: _tree_where(m, fn(ep, s), s), lambda s: s, s)
-            return s
+            _, s = jax.lax.while_loop(burst_cond, burst_body, (jnp.int32(0), s))
+            s = masked(decide, 0)(s)
+            return masked(event, 1)(s)
 
         return jax.lax.while_loop(lambda s: active(s).any(), body, s)
 

@@ -132,6 +132,7 @@ def check(cfg) -> None:
     if not (0 < dy.robot_speed_mps <= MAX_ROBOT_SPEED_MPS):
         e.append(f"dynamics.robot_speed_mps={dy.robot_speed_mps!r}: allowed: 0 < value <= {MAX_ROBOT_SPEED_MPS}")
     _positive(e, "dynamics.red_light_zone_m", dy.red_light_zone_m)
+    _int_at_least(e, "dynamics.steps_per_iteration", dy.steps_per_iteration, 1)
 
     _positive(e, "episode.timeout_s", cfg.episode.timeout_s)
     _int_at_least(e, "episode.max_decisions", cfg.episode.max_decisions, 1)

@@ -18,7 +18,13 @@ except render.RenderError:
 
 
 def compose_cfg(*overrides: str):
-    """A typed run config from ``conf/`` with Hydra overrides."""
+    """A typed run config from ``conf/`` with Hydra overrides.
+
+    Tests get ``dynamics=event`` unless they name a backend: the default of
+    ``conf/`` is mjx, which only the tests of the physics need (and pay for).
+    """
+    if not any(o.startswith(("dynamics=", "dynamics/")) for o in overrides):
+        overrides = ("dynamics=event", *overrides)
     config.register()
     with initialize_config_dir(config_dir=cli.conf_dir(), version_base="1.3"):
         cfg = compose(config_name="config", overrides=list(overrides))

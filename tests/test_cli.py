@@ -23,7 +23,7 @@ def hrcsim(*args, cwd=None):
 def test_run_writes_parquet_and_prints_summary(tmp_path):
     out = tmp_path / "cell"
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.4", "planner=adaptive", "n_humans=3", "seed=0",
-               f"out={out}", "quiet=true", "solver.processes=1")
+               f"out={out}", "quiet=true", "solver.processes=1", "dynamics=event")
     assert p.returncode == 0, p.stderr
     assert "n_human_errors" in p.stdout and "status: done=3" in p.stdout
     df = pd.read_parquet(out / "episodes.parquet")

@@ -1,4 +1,4 @@
-"""End-to-end episodes on event dynamics: completion, conservation, determinism."""
+"""End-to-end episodes on event dynamics (pinned: the default is mjx): completion, conservation, determinism."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ BLOCKS_PER_COLOR = None  # set from the scenario config in each test
 
 
 def _run(n, *overrides, cells=None):
-    cfg = compose_cfg("solver.processes=1", *overrides)
+    cfg = compose_cfg("dynamics=event", "solver.processes=1", *overrides)
     if cells is None:
         cells = [population.cell_from_config(cfg.human, cfg.planner)]
     return cfg, simulate.simulate(cfg, cells, n)

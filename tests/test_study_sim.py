@@ -18,7 +18,7 @@ def test_run_population_study_writes_the_comparison(tmp_path):
     out = tmp_path / "study"
     p = subprocess.run(
         [sys.executable, "-m", "hrcsim.cli", "run", "population=study", "planner=adaptive", "n_humans=4",
-         "solver.processes=1", f"out={out}", "quiet=true"],
+         "solver.processes=1", f"out={out}", "quiet=true", "dynamics=event"],
         capture_output=True, text=True, timeout=600,
     )
     assert p.returncode == 0, p.stderr

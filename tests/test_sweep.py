@@ -20,7 +20,9 @@ REPO = Path(__file__).resolve().parent.parent
 
 def hrcsim(*args, timeout=600):
     return subprocess.run(
-        [sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True, timeout=timeout, cwd=REPO
+        # dynamics=event: these tests are about sweeps, not physics (the default is mjx)
+        [sys.executable, "-m", "hrcsim.cli", *args, "dynamics=event"], capture_output=True, text=True,
+        timeout=timeout, cwd=REPO,
     )
 
 
@@ -168,7 +170,8 @@ def test_killed_sweep_resumes_and_keeps_finished_cells(tmp_path):
     out = tmp_path / "sweep"
     # the second cell is three batches long: the kill lands while it runs
     f = sweep_file(tmp_path, "params:\n  n_humans: [4, 12]\n")
-    args = [sys.executable, "-m", "hrcsim.cli", "sweep", str(f), f"out={out}", "batch_size=4", "quiet=true"]
+    args = [sys.executable, "-m", "hrcsim.cli", "sweep", str(f), f"out={out}", "batch_size=4", "quiet=true",
+            "dynamics=event"]
     proc = subprocess.Popen(args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     first = out / "pf0.6_pe0.1_adaptive_n_humans4" / "manifest.json"

@@ -41,6 +41,8 @@ class MjxDynamics(EventDynamics):
         self.period = float(dynamics_cfg.control_period_s)
         self.robot_speed = float(dynamics_cfg.robot_speed_mps)
         self.zone = float(dynamics_cfg.red_light_zone_m)
+        # Physics operations per burst of the engine's loop (speed only: results do not depend on it).
+        self.steps_per_iteration = int(dynamics_cfg.steps_per_iteration)
         room = room_lib.load()
         # The model step is the control period: one control per mjx.step.
         room.sim_model.opt.timestep = self.period
