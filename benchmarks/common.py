@@ -118,6 +118,9 @@ def instrumented(record: bool = False):
     """Within the block, ``hrcsim.simulate`` builds BenchPools; yields the list of pools built."""
     from hrcsim import simulate
 
+    # Each measured run starts from an empty plan store, as in a fresh process
+    # (pools share plans across the runs of a process: hrcsim.pool.shared_plans).
+    pool_mod.clear_shared_plans()
     built: list[BenchPool] = []
 
     class _Pool(BenchPool):

@@ -32,6 +32,7 @@ import cProfile
 import io
 import os
 import pstats
+import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -113,6 +114,77 @@ def summarize_e2e(runs: dict, humans: int, repeats: int) -> dict:
             v["planning_paired_ratio_vs_processes1"] = paired(name, "processes=1")
         out["variants"][name] = v
     return out
+
+
+# --------------------------------------------------------------------------- cells one by one (as a sweep runs them)
+
+
+def cells_sequential(humans: int, repeats: int, base_overrides: list[str]) -> dict:
+    """The 27 study cells one ``simulate`` each, in one process, as ``hrcsim sweep`` runs them.
+
+    ``per-cell plans``: the plan store is emptied before every cell (what each
+    cell's own cache gave before plans were shared); ``shared plans``: the
+    cells reuse each other's plans (``hrcsim.pool.shared_plans``). The two
+    alternate, order rotating per repeat; the episode records of both are
+    checked equal.
+    """
+    from hrcsim import pool as pool_mod
+    from hrcsim import simulate
+
+    cfg = common.compose(*base_overrides)
+    cells, per_cell = common.population(cfg, "study", humans * 27)
+    names = ["per-cell plans", "shared plans"]
+    runs = {k: [] for k in names}
+    frames = {}
+    for rep in range(repeats):
+        for name in (names if rep % 2 == 0 else names[::-1]):
+            pool_mod.clear_shared_plans()
+            t0 = time.perf_counter()
+            tot = {"planning_s": 0.0, "solved": 0, "decisions": 0, "cache_hits": 0, "wall_s": 0.0}
+            eps = []
+            for cell in cells:
+                if name == "per-cell plans":
+                    pool_mod.clear_shared_plans()
+                r = simulate.simulate(cfg, [cell], per_cell)
+                tot["planning_s"] += r.timing.planning_s
+                tot["solved"] += r.pool["solved"]
+                tot["decisions"] += r.timing.decisions
+                tot["cache_hits"] += r.pool["cache_hits"]
+                eps.append(r.episodes)
+            tot["wall_s"] = time.perf_counter() - t0
+            tot["load_avg_1m"] = os.getloadavg()[0]
+            runs[name].append(tot)
+            frames.setdefault(name, eps)
+            print(f"  cells rep {rep} {name:16s} wall {tot['wall_s']:.1f} s planning {tot['planning_s']:.1f} s "
+                  f"solved {tot['solved']} of {tot['decisions']}", file=sys.stderr, flush=True)
+    pool_mod.clear_shared_plans()
+    same = all(a.equals(b) for a, b in zip(frames[names[0]], frames[names[1]]))
+    out = {"humans_per_cell": per_cell, "cells": len(cells), "repeats": repeats, "episode_records_equal": same,
+           "variants": {}}
+    for name in names:
+        rs = runs[name]
+        out["variants"][name] = {
+            "planning_s": float(np.median([r["planning_s"] for r in rs])),
+            "wall_s": float(np.median([r["wall_s"] for r in rs])),
+            "solved": int(np.median([r["solved"] for r in rs])),
+            "decisions": int(np.median([r["decisions"] for r in rs])),
+            "solves_per_decision": float(np.median([r["solved"] / r["decisions"] for r in rs])),
+            "planning_paired_ratio_median": float(np.median(
+                [a["planning_s"] / b["planning_s"] for a, b in zip(rs, runs[names[0]])])),
+            "wall_paired_ratio_median": float(np.median(
+                [a["wall_s"] / b["wall_s"] for a, b in zip(rs, runs[names[0]])])),
+            "per_repeat": rs,
+        }
+    return out
+
+
+def print_cells(c: dict) -> None:
+    print(f"\n27 cells one by one x {c['humans_per_cell']} humans, {c['repeats']} repeats; "
+          f"episode records equal: {c['episode_records_equal']}")
+    print(f"{'variant':18s}{'plan s':>8s}{'wall s':>8s}{'solved':>8s}{'dec':>8s}{'solve/dec':>10s}{'plan x':>8s}{'wall x':>8s}")
+    for name, v in c["variants"].items():
+        print(f"{name:18s}{v['planning_s']:8.1f}{v['wall_s']:8.1f}{v['solved']:8d}{v['decisions']:8d}"
+              f"{v['solves_per_decision']:10.3f}{v['planning_paired_ratio_median']:8.2f}{v['wall_paired_ratio_median']:8.2f}")
 
 
 # --------------------------------------------------------------------------- solver variants
@@ -242,6 +314,72 @@ def allocation_ties(ds, solver_cfg) -> dict:
                 differ += 1
                 same_objective += key(inst, qa) == key(inst, qb)
         out[name] = {"allocations": len(ds), "differ": differ, "differ_with_same_objective": same_objective}
+    return out
+
+
+# --------------------------------------------------------------------------- planner at a git revision vs now
+
+
+def planner_at(rev: str):
+    """``hrcsim/planner.py`` as committed at ``rev``, imported as a module of its own (for A/B)."""
+    import importlib.util
+    import tempfile
+
+    src = subprocess.run(["git", "show", f"{rev}:hrcsim/planner.py"], cwd=common.REPO, capture_output=True,
+                         text=True, check=True).stdout
+    d = Path(tempfile.mkdtemp(prefix="hrcsim_planner_"))
+    f = d / f"planner_{rev[:10]}.py"
+    f.write_text(src)
+    spec = importlib.util.spec_from_file_location(f"_planner_{rev[:10]}", f)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def revision_ab(ds, solver_cfg, base_rev: str, variants: dict | None = None) -> dict:
+    """The planner at ``base_rev`` against the working tree's (and any extra variants), per decision, interleaved.
+
+    ``variants``: name -> a planner object with ``plan(d)``. Every plan is
+    compared with the base revision's: same action, spot, assignments,
+    rejects, status, retries and makespan.
+    """
+    from hrcsim import planner as pm
+
+    old = planner_at(base_rev)
+    cfg = replace(solver_cfg, cache=False)
+    planners = {f"planner.py at {base_rev[:7]}": old.Planner(cfg), "working tree": pm.Planner(cfg)}
+    planners.update(variants or {})
+    names = list(planners)
+    base = names[0]
+    times = {k: [] for k in names}
+    same = {k: 0 for k in names}
+    same_ms = {k: 0 for k in names}
+    for i, d in enumerate(ds):
+        order = names[i % len(names):] + names[: i % len(names)]
+        plans = {}
+        for name in order:
+            t0 = time.perf_counter()
+            plans[name] = planners[name].plan(d)
+            times[name].append(time.perf_counter() - t0)
+        for name in names:
+            same[name] += _same_plan(plans[name], plans[base])
+            a, b = plans[name].makespan, plans[base].makespan
+            same_ms[name] += bool((np.isnan(a) and np.isnan(b)) or a == b)
+    t_base = np.asarray(times[base])
+    out = {"decisions": len(ds), "base_rev": base_rev, "variants": {}}
+    for name in names:
+        t = np.asarray(times[name])
+        out["variants"][name] = {
+            "p50_ms": 1e3 * common.pct(t, 50),
+            "p90_ms": 1e3 * common.pct(t, 90),
+            "p99_ms": 1e3 * common.pct(t, 99),
+            "mean_ms": 1e3 * float(t.mean()),
+            "total_vs_baseline": float(t.sum() / t_base.sum()),
+            "median_per_decision_ratio": float(np.median(t / t_base)),
+            "same_plans_as_baseline": same[name],
+            "same_makespan_as_baseline": same_ms[name],
+        }
     return out
 
 
@@ -375,6 +513,7 @@ def main(argv=None) -> int:
     ap.add_argument("--decisions", type=Path, default=Path(__file__).resolve().parent / "data" / "decisions.npz")
     ap.add_argument("--limit", type=int, default=1500, help="recorded decisions in the solver A/B and profile")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--base-rev", default="28a7e48", help="git revision of hrcsim/planner.py for --part ab")
     ap.add_argument("--out", type=Path, default=common.RESULTS / "speedups.json")
     a = ap.parse_args(argv)
     parts = set(a.part.split(","))
@@ -384,17 +523,23 @@ def main(argv=None) -> int:
         import json
 
         old = json.loads(a.out.read_text())
-        doc.update({k: v for k, v in old.items() if k in ("e2e", "solver", "profile") and k not in parts})
+        doc.update({k: v for k, v in old.items() if k in ("e2e", "solver", "profile", "ab", "cells") and k not in parts})
     cfg = common.compose(*a.set)
-    if parts & {"solver", "profile"}:
+    if parts & {"solver", "profile", "ab"}:
         df = common.load_decisions(a.decisions)
         from benchmarks.milp_baseline import pick
 
         ds = [df.decisions[i] for i in pick(len(df.decisions), a.limit, seed=2)]
+    if "ab" in parts:
+        doc["ab"] = revision_ab(ds, cfg.solver, a.base_rev)
+        print_solver(doc["ab"])
     if "solver" in parts:
         doc["solver"] = solver_ab(ds, cfg.solver)
         doc["solver"]["allocation_ties"] = allocation_ties(ds, cfg.solver)
         print_solver(doc["solver"])
+    if "cells" in parts:
+        doc["cells"] = cells_sequential(a.humans, a.repeats, a.set)
+        print_cells(doc["cells"])
     if "e2e" in parts:
         doc["e2e"] = e2e(a.humans, a.repeats, a.set)
         print_e2e(doc["e2e"])

@@ -112,6 +112,7 @@ class SolverConfig:
     deterministic_limit: float = 1.0  # per-solve limit in CP-SAT deterministic time: repeats exactly
     seed: int = 0
     num_search_workers: int = 1
+    presolve: bool = False  # CP-SAT presolve: off is faster on these small models (benchmarks/README.md)
     cost_scale: int = 100  # costs and durations are integers in units of 1/cost_scale s
     max_retries: int = 5  # no-good re-allocations before the greedy fallback
     processes: int = 0  # worker processes for a batch of decisions; 0 = one per core

@@ -54,8 +54,25 @@ CANON_DECIMALS = 9  # rounding of probabilities and cost constants in the cache 
 # costs more than it prunes there (measured: p99 of a schedule solve 47 ms
 # with it, 8 ms without; same optima); the allocation keeps the default.
 SCHEDULE_LINEARIZATION_LEVEL = 0
+# Set on both models: symmetry detection and probing find nothing to use in
+# models this small and cost about a tenth of a solve (benchmarks/README.md).
+SEARCH_PARAMS = {"symmetry_level": 0, "cp_model_probing_level": 0}
 
 _PRED = task.predecessor()
+
+
+class _Model(cp_model.CpModel):
+    """A CpModel without OR-Tools' pre-PEP8 aliases.
+
+    ``CpModel.__init__`` (OR-Tools 9.15) walks ``dir(self)`` and binds about
+    60 deprecated camelCase wrappers to every new model: 0.4 ms a model, two
+    models a decision, about a fifth of a decision's time (benchmarks/README.md).
+    The planner uses only the snake_case API, so it skips that step.
+    tests/test_planner.py pins the private method this overrides.
+    """
+
+    def _add_pre_pep8_methods(self) -> None:
+        pass
 _REDO_STATES = (task.INITIAL, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT)
 
 
@@ -212,6 +229,8 @@ def _solver(params: SolveParams, linearization_level: Optional[int] = None) -> c
     if params.deterministic_limit > 0:
         s.parameters.max_deterministic_time = float(params.deterministic_limit)
     s.parameters.cp_model_presolve = bool(params.presolve)
+    for k, v in SEARCH_PARAMS.items():
+        setattr(s.parameters, k, v)
     if linearization_level is not None:
         s.parameters.linearization_level = int(linearization_level)
     return s
@@ -246,7 +265,7 @@ def _allocate(
             return None, "infeasible"
         return q_out, STATUS_OPTIMAL
     ch, cr, load = allocation_costs(inst, scale)
-    m = cp_model.CpModel()
+    m = _Model()
     q = {i: m.new_bool_var(f"q{i}") for i in idx}
     for i in idx:
         if not inst.robot_can[i]:
@@ -300,7 +319,7 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     dur = {i: int(inst.dh[i] if q[i] == Q_HUMAN else inst.dr[i]) for i in idx}
     horizon = inst.busy_end + sum(dur.values()) + int(inst.dr[corr].sum())
 
-    m = cp_model.CpModel()
+    m = _Model()
     s, e, iv = {}, {}, {}
     for i in idx:
         s[i] = m.new_int_var(0, horizon, f"s{i}")
@@ -480,6 +499,7 @@ class Planner:
             time_limit_s=float(solver_cfg.time_limit_s),
             seed=int(solver_cfg.seed),
             num_workers=int(solver_cfg.num_search_workers),
+            presolve=bool(getattr(solver_cfg, "presolve", False)),
             deterministic_limit=float(getattr(solver_cfg, "deterministic_limit", 0.0)),
         )
         self.max_retries = int(solver_cfg.max_retries)

@@ -1,16 +1,24 @@
 """Host-side planning of one round's pending decisions.
 
-Decisions repeat across humans and cells, so the pool keeps one cache in the
+Decisions repeat across humans and cells, so the pool keeps a cache in the
 main process keyed by the planner's canonical instance key, solves each
 distinct miss once, and spreads the misses over worker processes when a
 round has many. Workers import no JAX: they are started with ``spawn`` and
 load only the planner.
+
+The plans themselves are kept in a store shared by every pool of the process
+(``shared_plans``), one per set of plan-relevant solver settings, so the cells
+of a sweep that run in one process (Hydra's basic launcher) reuse each other's
+solves. A plan is a function of its key and those settings alone (fixed seed,
+deterministic limit, no hints), so sharing changes no plan. What a run
+reports as a cache hit stays a repeat within that run (``DecisionPool.seen``),
+so the episode records do not depend on what ran before in the process.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
-import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
@@ -24,6 +32,31 @@ from hrcsim import task
 _WORKER_PLANNER = None
 CHUNKS_PER_PROCESS = 4  # several chunks per worker balance uneven solve times
 MAX_POOL_RESTARTS = 3  # then the remaining decisions are solved in the main process
+SHARED_MAX_PLANS = 400_000  # per store, about 250 bytes a plan; when full, the oldest half goes
+_SHARED: dict[tuple, dict[bytes, planner_mod.Plan]] = {}
+
+
+def plan_settings(solver_cfg) -> tuple:
+    """The solver settings a plan depends on besides its instance (the shared store's name)."""
+    return tuple(
+        (k, getattr(solver_cfg, k, None))
+        for k in ("cost_scale", "time_limit_s", "deterministic_limit", "seed", "num_search_workers",
+                  "presolve", "max_retries")
+    )
+
+
+def shared_plans(solver_cfg) -> dict[bytes, planner_mod.Plan]:
+    """This process's plan store for these solver settings (created empty on first use)."""
+    return _SHARED.setdefault(plan_settings(solver_cfg), {})
+
+
+def clear_shared_plans() -> None:
+    _SHARED.clear()
+
+
+def _digest(key: bytes) -> bytes:
+    """16 bytes for the 448 of a canonical key (BLAKE2b: no collision in any feasible number of plans)."""
+    return hashlib.blake2b(key, digest_size=16).digest()
 
 
 def _worker_init(solver_cfg):
@@ -55,8 +88,10 @@ class DecisionPool:
         n = int(solver_cfg.processes)
         self.n_procs = n if n > 0 else (os.cpu_count() or 1)
         self.local = planner_mod.Planner(_no_cache(solver_cfg))
-        self.cache: dict[bytes, planner_mod.Plan] = {}
+        self.cache = shared_plans(solver_cfg)  # digest of the canonical key -> plan
+        self.seen: set[bytes] = set()  # digests of this pool's decisions: its cache hits are repeats of these
         self.hits = 0
+        self.shared_hits = 0  # decisions first seen in this pool whose plan an earlier pool of the process solved
         self.solved = 0
         self.solve_s = 0.0
         self.statuses: dict[str, int] = {}
@@ -99,25 +134,42 @@ class DecisionPool:
             plans = self._solve(ds)
             self._count(plans)
             return plans, np.zeros(len(ds), bool)
-        keys = [planner_mod.cache_key(d, self.scale) for d in ds]
-        hit = np.array([k in self.cache for k in keys], bool)
+        keys = [_digest(planner_mod.cache_key(d, self.scale)) for d in ds]
         todo = {k: d for k, d in zip(keys, ds) if k not in self.cache}
         fresh = {}
         if todo:
             plans = self._solve(list(todo.values()))
             self._count(plans)
             fresh = dict(zip(todo, plans))
-            self.cache.update(fresh)
-        out, seen = [], set()
-        for i, k in enumerate(keys):
-            if k in fresh and k not in seen:
-                seen.add(k)
-                out.append(fresh[k])
-            else:
+            self._store(fresh)
+        hit = np.zeros(len(ds), bool)
+        out = []
+        for i, (k, d) in enumerate(zip(keys, ds)):
+            if k in self.seen:
                 hit[i] = True
-                out.append(replace(self.cache[k], solve_s=0.0))
+            else:
+                self.seen.add(k)
+                self.shared_hits += k not in fresh
+            p = fresh.pop(k, None)  # a fresh plan goes out once with its solve time, then as a hit
+            out.append(p if p is not None else replace(self._lookup(k, d), solve_s=0.0))
         self.hits += int(hit.sum())
         return out, hit
+
+    def _lookup(self, k: bytes, d: planner_mod.Decision) -> planner_mod.Plan:
+        p = self.cache.get(k)
+        if p is None:  # evicted by another pool of the process since this round began
+            p = self.local.plan(d)
+            self._store({k: p})
+        return p
+
+    def _store(self, plans: dict) -> None:
+        excess = len(self.cache) + len(plans) - SHARED_MAX_PLANS
+        if excess > 0:
+            # Dicts keep insertion order: drop the oldest, at least half. Plans depend on
+            # their key alone, so an evicted plan costs only its re-solve.
+            for k in list(self.cache)[: max(excess, len(self.cache) // 2)]:
+                del self.cache[k]
+        self.cache.update(plans)
 
     def _count(self, plans):
         self.solved += len(plans)

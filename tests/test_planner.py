@@ -547,3 +547,28 @@ def test_planner_imports_no_jax():
     code = "import sys, hrcsim.planner, hrcsim.offline; print('jax' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_models_skip_the_pre_pep8_aliases_that_cpmodel_binds():
+    """Pins the private OR-Tools method the planner's model class overrides (a speed-up, not behaviour)."""
+    from ortools.sat.python import cp_model
+
+    assert "AddNoOverlap" in vars(cp_model.CpModel())  # what OR-Tools 9.15 binds to each model
+    m = P._Model()
+    assert "AddNoOverlap" not in vars(m)
+    x = m.new_bool_var("x")
+    m.minimize(x)
+    s = cp_model.CpSolver()
+    assert s.solve(m) == cp_model.OPTIMAL and s.value(x) == 0
+
+
+def test_every_solver_config_key_reaches_the_cpsat_parameters():
+    cfg = SolverConfig(time_limit_s=1.5, deterministic_limit=0.7, seed=9, num_search_workers=3, presolve=True)
+    params = P.Planner(cfg).params
+    s = P._solver(params, 0).parameters
+    assert s.max_time_in_seconds == 1.5 and s.max_deterministic_time == pytest.approx(0.7)
+    assert s.random_seed == 9 and s.num_workers == 3 and s.cp_model_presolve is True
+    assert s.linearization_level == 0
+    for k, v in P.SEARCH_PARAMS.items():
+        assert getattr(s, k) == v
+    assert P._solver(P.Planner(SolverConfig()).params).parameters.cp_model_presolve is False

@@ -40,6 +40,7 @@ def _same(a, b):
 
 
 def test_processes_give_the_same_plans_as_in_process_and_cache_dedupes():
+    pool.clear_shared_plans()
     cfg, p, ds = _decisions(40)
     local = [planner.Planner(cfg.solver).plan(d) for d in ds]
     try:
@@ -61,3 +62,38 @@ def test_a_dead_worker_is_replaced_and_its_decisions_resolved(tmp_path):
     assert (tmp_path / "crash-once").exists()  # the fault really happened
     assert p.worker_restarts >= 1
     assert len(plans) == len(ds) and _same(plans, local)
+
+
+def test_pools_of_a_process_share_plans_but_count_hits_per_run():
+    pool.clear_shared_plans()
+    cfg, p, ds = _decisions(12, seed=2)
+    cfg1 = compose_cfg("solver.processes=1")
+    first = pool.DecisionPool(cfg1.solver, cfg1.planner, p_scen := scenario.build(cfg1.scenario, cfg1.robot))
+    a, hit_a = first.plan(ds + ds[:3])
+    assert first.solved == 12 and first.hits == 3 and hit_a[12:].all() and not hit_a[:12].any()
+    second = pool.DecisionPool(cfg1.solver, cfg1.planner, p_scen)
+    b, hit_b = second.plan(ds + ds[:3])
+    # Nothing solved again, yet the run reports what a cache of its own would: 3 repeats.
+    assert second.solved == 0 and second.shared_hits == 12
+    assert second.hits == 3 and list(hit_b) == list(hit_a)
+    assert _same(a, b) and all(x.solve_s == 0.0 for x in b)
+    # Other plan-relevant solver settings get a store of their own.
+    cfg2 = compose_cfg("solver.processes=1", "solver.seed=1")
+    third = pool.DecisionPool(cfg2.solver, cfg2.planner, p_scen)
+    third.plan(ds[:2])
+    assert third.solved == 2 and third.shared_hits == 0
+    pool.clear_shared_plans()
+
+
+def test_a_full_plan_store_drops_its_older_half(monkeypatch):
+    pool.clear_shared_plans()
+    monkeypatch.setattr(pool, "SHARED_MAX_PLANS", 8)
+    cfg = compose_cfg("solver.processes=1")
+    _, _, ds = _decisions(12, seed=3)
+    p = pool.DecisionPool(cfg.solver, cfg.planner, scenario.build(cfg.scenario, cfg.robot))
+    plans, _ = p.plan(ds[:6])
+    p.plan(ds[6:])
+    assert len(p.cache) <= 8
+    again, hit = p.plan(ds[:6])  # some were dropped: solved again, same plans, still repeats of this run
+    assert hit.all() and _same(plans, again)
+    pool.clear_shared_plans()
