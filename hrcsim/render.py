@@ -202,19 +202,20 @@ class RoomRenderer:
         self.room = room
         self.target = np.asarray(target_colors, np.int32)
         self.height = int(height)
-        self.room_view = View("render_room", *ROOM_VIEW, self.height)
         sa_h = int(round(self.height * SA_VIEW_WIDTH * (SA_VIEW[3] - SA_VIEW[2]) / (SA_VIEW[1] - SA_VIEW[0])))
         self.sa_view = View("render_sa", *SA_VIEW, sa_h)
+        self.font = _font(max(10, self.height // 34))
+        self.small = _font(max(9, self.height // 44))
+        self.line_px = int(getattr(self.font, "size", 11) * 1.3)
+        # The frame is ``height`` tall, or taller if the caption needs it; the room view fills it.
+        self.frame_height = max(self.height, sa_h + CAPTION_LINES * self.line_px + 8)
+        self.room_view = View("render_room", *ROOM_VIEW, self.frame_height)
         self.model = build_render_model(room, (self.room_view, self.sa_view))
         m = self.model
         self.data = mujoco.MjData(m)
         self.width = self.room_view.width_px + self.sa_view.width_px
-        self.font = _font(max(10, self.height // 34))
-        self.small = _font(max(9, self.height // 44))
-        self.line_px = int(getattr(self.font, "size", 11) * 1.3)
-        # The frame is as tall as the room view, or taller if the caption needs it.
-        self.frame_height = max(self.height, sa_h + CAPTION_LINES * self.line_px + 8)
         self.sa_origin = (0, self.room_view.width_px)  # (row, col) of the close-up in the frame
+        self.room_origin = (0, 0)
         self._r_room = _renderer(m, self.room_view.height_px, self.room_view.width_px)
         self._r_sa = _renderer(m, self.sa_view.height_px, self.sa_view.width_px)
         for r in (self._r_room, self._r_sa):
@@ -253,7 +254,7 @@ class RoomRenderer:
     # -- pixels of world points in the composite frame
     def project_room(self, xy) -> tuple[int, int]:
         r, c = self.room_view.project(xy)
-        return int(r), int(c)
+        return int(r) + self.room_origin[0], int(c) + self.room_origin[1]
 
     def project_sa(self, xy) -> tuple[int, int]:
         r, c = self.sa_view.project(xy)
@@ -290,7 +291,7 @@ class RoomRenderer:
         self._r_sa.update_scene(self.data, self.sa_view.name)
         sa_img = self._r_sa.render()
         img = Image.new("RGB", (self.width, self.frame_height), (250, 250, 250))
-        img.paste(Image.fromarray(room_img), (0, 0))
+        img.paste(Image.fromarray(room_img), (self.room_origin[1], self.room_origin[0]))
         img.paste(Image.fromarray(sa_img), (self.sa_origin[1], self.sa_origin[0]))
         draw = ImageDraw.Draw(img)
         # The close-up's outline in the room view.
@@ -663,13 +664,17 @@ def describe(a: _Act | None, agent: int, target) -> str:
     return f"{who}: {text}"
 
 
-def _caption(replay: Replay, t: float, t_end: float, blocks, doing, light: bool, recent_s: float = 8.0) -> list:
+def _caption(replay: Replay, t: float, t_end: float, qpos, blocks, carried, doing, light: bool,
+             recent_s: float = 8.0) -> list:
     from hrcsim.engine import AGENT_HUMAN, AGENT_ROBOT, R_ASSIGN, R_REJECT
     from hrcsim import task
 
     target = replay.target
     lines = [f"t = {t:.1f} s  (episode end {t_end:.0f} s)"]
-    lines.append(describe(doing[0], 0, target))
+    human = describe(doing[0], 0, target)
+    if light and carried[0] >= 0 and np.linalg.norm(qpos[replay.room.qpos_adr[0]] - replay.room.stand(0, "SA")) < 0.3:
+        human += ", waits at the red light"
+    lines.append(human)
     lines.append(describe(doing[1], 1, target))
     told = [a for a in replay.acts if a.agent == AGENT_ROBOT and a.act in (R_ASSIGN, R_REJECT)
             and a.t_start <= t + STEP_HOLD_S < a.t_start + recent_s]
@@ -721,7 +726,7 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
     with RoomRenderer(room, target, int(rcfg.height)) as ren:
         for i, (t, qpos, light) in enumerate(replay.run(times)):
             blocks, carried, doing = replay.state_at(t)
-            f = Frame(t, qpos, blocks, carried, light, _caption(replay, t, t_last, blocks, doing, light))
+            f = Frame(t, qpos, blocks, carried, light, _caption(replay, t, t_last, qpos, blocks, carried, doing, light))
             img = ren.render(f)
             states.append(f)
             if rcfg.frames:
