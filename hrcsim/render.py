@@ -34,7 +34,9 @@ from pathlib import Path
 import numpy as np
 
 GL_BACKENDS = ("egl", "osmesa")
-_PROBE = "import mujoco; c = mujoco.GLContext(8, 8); c.make_current(); c.free()"
+# A real (tiny) render: some backends make a context yet cannot render with it.
+_PROBE = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); r = mujoco.Renderer(m, 8, 8); "
+          "r.render(); r.close()")
 
 # Drawing sizes (m). The room's own blocks (6 cm) and light (8 cm) are a few
 # pixels wide in a whole-room picture; the render model draws them larger.
@@ -80,15 +82,19 @@ def _probe(backend: str) -> str | None:
 def select_gl_backend() -> str:
     """Set ``MUJOCO_GL`` for offscreen rendering before MuJoCo is imported; return the backend.
 
-    A value the user set is kept (and checked when the first context is made).
+    A value the user set is kept, after checking that it works.
     Raises ``RenderError`` naming each backend's failure when none works.
     """
     user = os.environ.get("MUJOCO_GL", "").strip()
-    if user:
-        return user
     if "mujoco" in sys.modules:
-        # Too late to choose: mujoco picked its (windowed) default at import.
-        return ""
+        # Too late to choose: mujoco picked its backend at import.
+        return user
+    if user:
+        why = _probe(user)
+        if why is not None:
+            raise RenderError(f"MUJOCO_GL={user} (set in the environment) cannot make an OpenGL context here: "
+                              f"{why}. Unset it to let hrcsim try {' and '.join(GL_BACKENDS)}")
+        return user
     reasons = []
     for b in GL_BACKENDS:
         why = _probe(b)
@@ -425,7 +431,6 @@ class Replay:
             min(float(human_speed), float(room.ctrl_max[0])),
             min(float(room_lib.ROBOT_SPEED_MPS if robot_speed is None else robot_speed), float(room.ctrl_max[1])),
         ])
-        self.sa_stand_robot = room.stand(room_lib.ROBOT, room_lib.SA)
         self.zone = mjx_trip.RED_LIGHT_ZONE_M if red_light_zone_m is None else float(red_light_zone_m)
         params = [mjx_trip.trip_params(room, a) for a in (room_lib.HUMAN, room_lib.ROBOT)]
         colors = task.COLORS
@@ -451,7 +456,6 @@ class Replay:
         self._control = jax.jit(control)
         self._tail = jax.jit(jax.vmap(mjx_trip._tail_lengths))
         self.legs = {}
-        self.leg_time = {}
         for a in (room_lib.HUMAN, room_lib.ROBOT):
             for place in room_lib.PLACES[a]:
                 for outbound in (True, False):
@@ -681,7 +685,8 @@ def _caption(replay: Replay, t: float, t_end: float, qpos, blocks, carried, doin
     if told:
         r2 = [str(a.spot) for a in told if a.act == R_ASSIGN]
         r6 = [str(a.spot) for a in told if a.act == R_REJECT]
-        parts = ([f"R2 spot {', '.join(r2)} to the human"] if r2 else []) + ([f"R6 rejects {', '.join(r6)}"] if r6 else [])
+        parts = [f"R2 spot {', '.join(r2)} to the human"] if r2 else []
+        parts += [f"R6 rejects {', '.join(r6)}"] if r6 else []
         lines.append("robot said: " + "; ".join(parts))
     lines.append("red light: ON (robot at the shared area)" if light else "red light: off")
     correct = int(((blocks >= 0) & (blocks == target)).sum())

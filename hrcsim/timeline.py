@@ -109,7 +109,8 @@ def gantt(actions: pd.DataFrame, title: str, path) -> None:
         Patch(facecolor="white", edgecolor=RETURN_EDGE, lw=1.6, hatch="///", label="wrong block returned (correction)"),
         Patch(facecolor="red", label="red light (robot at shared area)"),
     ]
-    handles += [Line2D([], [], marker=m, color=c, mec="black", mew=0.4, ls="", label=lab) for m, c, lab in MARK.values()]
+    handles += [Line2D([], [], marker=m, color=c, mec="black", mew=0.4, ls="", label=lab)
+                for m, c, lab in MARK.values()]
     handles.append(Line2D([], [], marker=WRONG_ASSIGN[0], color=WRONG_ASSIGN[1], mec="black", mew=0.4, ls="",
                           label=WRONG_ASSIGN[2]))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=6, fontsize=7, frameon=False)

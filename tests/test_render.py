@@ -9,6 +9,7 @@ made on this machine.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -24,8 +25,9 @@ HEIGHT = 240  # frames the CLI writes
 HEIGHT_CHECK = 400  # frames checked pixel by pixel in-process (a block is 10 px wide)
 
 
-def hrcsim(*args):
-    return subprocess.run([sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True, timeout=600)
+def hrcsim(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True, timeout=600,
+                          env=env)
 
 
 @pytest.fixture(scope="module")
@@ -222,4 +224,15 @@ def test_bad_render_values_fail_with_a_message(override, words, tmp_path):
     assert "Traceback" not in msg
     for w in words:
         assert w in msg
+    assert not (tmp_path / "gantt.png").exists()
+
+
+def test_a_gl_backend_that_cannot_render_is_a_clear_error(tmp_path):
+    """A windowed backend without a display: one message naming it, exit 2, before any simulation."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "glfw"
+    p = hrcsim("render", f"out={tmp_path}", env=env)
+    assert p.returncode == 2
+    msg = p.stdout + p.stderr
+    assert "MUJOCO_GL=glfw" in msg and "Traceback" not in msg
     assert not (tmp_path / "gantt.png").exists()
