@@ -82,17 +82,20 @@ def _timing_line(r) -> str:
     )
 
 
-def _write(result, out: Path) -> list[Path]:
-    from hrcsim import results
+def _written(result) -> list[Path]:
+    """The Parquet files a streamed run wrote (episodes, trajectories, actions)."""
+    return [Path(result.files[k]) for k in ("episodes", "trajectories", "actions") if k in result.files]
+
+
+def _simulate(obj, cells, n, out: Path):
+    """``simulate`` streaming its records to ``out``; a device count the machine lacks is a user error."""
+    from hrcsim import simulate, validate
 
     out.mkdir(parents=True, exist_ok=True)
-    paths = [
-        results.write_parquet(result.episodes, out / "episodes.parquet"),
-        results.write_parquet(result.trajectories, out / "trajectories.parquet"),
-    ]
-    if result.actions is not None:
-        paths.append(results.write_parquet(result.actions, out / "actions.parquet"))
-    return paths
+    try:
+        return simulate.simulate(obj, cells, n, progress=None if obj.quiet else _progress, stream=out)
+    except validate.ConfigError as exc:
+        _fail(str(exc))
 
 
 def _cell_dir(obj) -> Path:
@@ -125,7 +128,7 @@ def task_run(cfg) -> None:
         print(f"hrcsim run: recomputing {out}: {verdict.reason}")
     manifest.clear(out)
     t0 = time.perf_counter()
-    from hrcsim import population, simulate, stats, task
+    from hrcsim import population, stats, task
 
     manifest.code_record()  # the source as loaded, before a long simulation
     if obj.population.kind == "study":
@@ -135,14 +138,14 @@ def task_run(cfg) -> None:
         f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
         f"pattern={obj.scenario.pattern} dynamics={obj.dynamics.name} N={obj.n_humans} seed={obj.seed}"
     )
-    r = simulate.simulate(obj, [cell], obj.n_humans, progress=None if obj.quiet else _progress)
+    r = _simulate(obj, [cell], obj.n_humans, out)
     df = r.episodes
     for metric in ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan"):
         print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
     counts = df.status.value_counts()
     print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in task.STATUS_NAMES[1:]))
     print("  " + _timing_line(r))
-    paths = _write(r, out)
+    paths = _written(r)
     for p in paths:
         print(f"  wrote {p}")
     from dataclasses import asdict
@@ -240,7 +243,7 @@ def task_render(cfg) -> None:
 
 def task_study(cfg) -> None:
     obj = _prepare(cfg)
-    from hrcsim import simulate, study
+    from hrcsim import study
 
     planners = {name: _compose_planner(name) for name in obj.study.planners}
     cells = study.cells(obj.study, planners, obj.human)
@@ -249,7 +252,7 @@ def task_study(cfg) -> None:
         f"dynamics={obj.dynamics.name}, seed={obj.seed}",
         flush=True,
     )
-    r = simulate.simulate(obj, cells, obj.n_humans, progress=None if obj.quiet else _progress)
+    r = _simulate(obj, cells, obj.n_humans, _out_dir(obj))
     df = r.episodes
     print()
     print(study.markdown(study.table(df, "n_human_errors"), "Mean human errors [95% CI]"))
@@ -261,7 +264,7 @@ def task_study(cfg) -> None:
     counts = df.status.value_counts()
     print("status: " + ", ".join(f"{k}={int(v)}" for k, v in counts.items()))
     print(_timing_line(r))
-    for p in _write(r, _out_dir(obj)):
+    for p in _written(r):
         print(f"wrote {p}")
 
 
@@ -307,7 +310,21 @@ def _hydra_app(fn):
     return hydra.main(config_path=conf_dir(), config_name="config", version_base="1.3")(fn)
 
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        # Every table goes to a temp file renamed only when complete, and a cell's manifest
+        # is written last: what an interrupt leaves is either finished or recomputed next time.
+        print("hrcsim: interrupted; no partial result file was written (a cell without a verified "
+              "manifest.json is recomputed when the command is run again)", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
         print("usage: hrcsim <command> [hydra overrides]\n\n" + USAGE)

@@ -190,6 +190,7 @@ class RunConfig:
     n_humans: int = 200
     seed: int = 0
     batch_size: int = 4096  # episodes advanced together; results do not depend on it
+    devices: str = "all"  # all | k: JAX devices each batch is split over (docs/performance.md)
     episode_index: int = 0  # the episode ``hrcsim render`` shows (its PRNG stream)
     out: Optional[str] = None
     quiet: bool = False

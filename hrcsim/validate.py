@@ -139,6 +139,9 @@ def check(cfg) -> None:
     _int_at_least(e, "episode.max_events", cfg.episode.max_events, 1)
     _int_at_least(e, "n_humans", cfg.n_humans, 1)
     _int_at_least(e, "batch_size", cfg.batch_size, 1)
+    dev = str(getattr(cfg, "devices", "all"))
+    if dev != "all" and not (dev.isdigit() and int(dev) >= 1):
+        e.append(f"devices={dev!r}: allowed: 'all' or an integer >= 1 (JAX devices to split each batch over)")
     _int_at_least(e, "seed", cfg.seed, 0)
     _int_at_least(e, "episode_index", cfg.episode_index, 0)
     _check_render(e, cfg.render)

@@ -220,3 +220,68 @@ def test_run_multirun_cells_have_manifests_and_are_reported(tmp_path):
     assert p.stdout.count("skipped") == 2, p.stdout
     r = report.build(out, figures=False)
     assert {c.human for c in r["collection"].cells} == {"pf0.6_pe0.1", "pf0.6_pe0.8"}
+
+
+@pytest.mark.slow
+def test_sigint_sweep_exits_cleanly_and_resumes_only_missing_cells(tmp_path):
+    out = tmp_path / "sweep"
+    # the second cell is ten batches long: the interrupt lands while its tables are half streamed
+    f = sweep_file(tmp_path, "params:\n  n_humans: [4, 40]\n")
+    args = [sys.executable, "-m", "hrcsim.cli", "sweep", str(f), f"out={out}", "batch_size=4", "quiet=true",
+            "solver.processes=1", "dynamics=event"]
+    proc = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    first = out / "pf0.6_pe0.1_adaptive_n_humans4"
+    second = out / "pf0.6_pe0.1_adaptive_n_humans40"
+    try:
+        t0 = time.time()
+        while not list(second.glob(".episodes.parquet.tmp-*")):
+            assert proc.poll() is None, "the sweep ended before the second cell was half written"
+            assert time.time() - t0 < 300
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole process group
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, (proc.returncode, stdout, stderr)
+    assert "Traceback" not in stdout + stderr, stderr
+    assert "interrupted" in stderr and "missing: pf0.6_pe0.1_adaptive_n_humans40" in stdout, stdout + stderr
+    assert manifest.verify(first).ok
+    # nothing half-written in the interrupted cell: no temp file, no final table, no manifest
+    assert not list(second.glob(".*.tmp-*")) and not list(second.glob("*.parquet"))
+    assert not (second / "manifest.json").exists()
+    rec = json.loads((out / "sweep.json").read_text())
+    assert rec["status"] == "interrupted" and rec["missing"] == [second.name]
+    st = (first / "manifest.json").stat()
+
+    p = hrcsim("sweep", str(f), f"out={out}", "batch_size=4", "quiet=true", "solver.processes=1")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "1 already done" in p.stdout
+    st2 = (first / "manifest.json").stat()
+    assert (st2.st_mtime_ns, st2.st_ino) == (st.st_mtime_ns, st.st_ino)  # verified, not recomputed
+    rec = json.loads((out / "sweep.json").read_text())
+    assert rec["resumed"] == [first.name] and rec["computed"] == [second.name] and rec["missing"] == []
+    assert manifest.verify(second).ok and len(pd.read_parquet(second / "episodes.parquet")) == 40
+
+
+@pytest.mark.slow
+def test_resumed_sweep_recomputes_a_corrupt_cell(tmp_path):
+    out = tmp_path / "sweep"
+    f = sweep_file(tmp_path, "params:\n  human.p_error: [0.1, 0.8]\n")
+    common = (f"out={out}", "n_humans=3", "quiet=true", "solver.processes=1")
+    assert hrcsim("sweep", str(f), *common).returncode == 0
+    good, bad = out / "pf0.6_pe0.1_adaptive", out / "pf0.6_pe0.8_adaptive"
+    st = (good / "manifest.json").stat()
+    with open(bad / "actions.parquet", "r+b") as fh:  # same size, one byte changed
+        fh.seek(20)
+        b = fh.read(1)
+        fh.seek(20)
+        fh.write(bytes([b[0] ^ 0xFF]))
+    assert "checksum" in manifest.verify(bad).reason
+    p = hrcsim("sweep", str(f), *common)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "1 already done" in p.stdout
+    assert (good / "manifest.json").stat().st_mtime_ns == st.st_mtime_ns
+    assert manifest.verify(bad).ok
