@@ -713,6 +713,8 @@ class Pictures:
 def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out: Path, backend: str = "",
                    robot_speed: float | None = None, red_light_zone_m: float | None = None) -> Pictures:
     """Replay one episode's ``actions`` through the room and write ``frames/*.png`` and ``room.gif``."""
+    from PIL import Image
+
     from hrcsim.dynamics import room as room_lib
 
     out = Path(out)
@@ -739,7 +741,8 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
                 img.save(p)
                 paths.append(p)
             if rcfg.gif:
-                images.append(img)
+                # Palette images (what the GIF stores anyway) hold a third of the memory of RGB.
+                images.append(img.convert("P", palette=Image.Palette.ADAPTIVE))
     gif = None
     if rcfg.gif and images:
         gif = out / "room.gif"
