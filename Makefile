@@ -4,6 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 N ?= 40
+# The study under reproduce runs the event backend: on 2 CPU cores dynamics=mjx (the
+# default of hrcsim) about doubles its time (docs/mjx.md). make reproduce DYN=mjx for the MJX room.
+DYN ?= event
 
 .PHONY: setup reproduce test test-fast bench clean
 
@@ -17,7 +20,7 @@ setup: $(STAMP)
 
 # The paper's 9 human cells x 3 planners at N humans per cell; prints the tables.
 reproduce: $(STAMP)
-	$(BIN)/hrcsim study n_humans=$(N) out=results/study_N$(N)
+	$(BIN)/hrcsim study n_humans=$(N) dynamics=$(DYN) out=results/study_N$(N)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2

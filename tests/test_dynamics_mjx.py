@@ -147,3 +147,13 @@ def test_mjx_and_event_agree_on_errors_and_assignments():
     # mjx is slower by the physical transients and the longer red light, by well under a third.
     ratio = out["mjx"].makespan.mean() / out["event"].makespan.mean()
     assert 0.95 < ratio < 1.3
+
+
+@pytest.mark.slow
+def test_results_do_not_depend_on_burst_length(batch):
+    """The physics bursts change how the batch is scheduled, never what an episode does."""
+    _, a = batch
+    _, b = _run("dynamics.steps_per_iteration=1")
+    cols = [c for c in a.episodes.columns if c != "cache_hits"]
+    assert a.episodes[cols].equals(b.episodes[cols])
+    assert a.actions.equals(b.actions)
