@@ -229,6 +229,9 @@ def _solver(params: SolveParams, linearization_level: Optional[int] = None) -> c
     if params.deterministic_limit > 0:
         s.parameters.max_deterministic_time = float(params.deterministic_limit)
     s.parameters.cp_model_presolve = bool(params.presolve)
+    # CP-SAT would otherwise install its own C-level SIGINT handler (and leave it installed):
+    # Ctrl-C would stop one search early instead of interrupting the run (issue 7).
+    s.parameters.catch_sigint_signal = False
     for k, v in SEARCH_PARAMS.items():
         setattr(s.parameters, k, v)
     if linearization_level is not None:
