@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import cProfile
 import io
+import json
 import os
 import pstats
 import subprocess
@@ -46,18 +47,18 @@ E2E_VARIANTS = {  # name -> (Hydra overrides, CpModel aliases off in this proces
     "baseline": ([], False),
     "cache off": (["solver.cache=false"], False),
     "processes=1": (["solver.processes=1"], False),
-    # worker processes are spawned fresh and would not see the patch: measured in-process
-    "processes=1, no CpModel aliases": (["solver.processes=1"], True),
+    # (hrcsim.planner builds its models without the aliases since 548f28a: the last
+    # variant of the earlier runs, "processes=1, no CpModel aliases", is the planner now)
 }
 
 
 # --------------------------------------------------------------------------- end to end
 
 
-def e2e(humans: int, repeats: int, base_overrides: list[str]) -> dict:
+def e2e(humans: int, repeats: int, base_overrides: list[str], names: list[str] | None = None) -> dict:
     from benchmarks.run import run_once
 
-    names = list(E2E_VARIANTS)
+    names = names or list(E2E_VARIANTS)
     runs = {k: [] for k in names}
     for rep in range(repeats):
         order = names[rep % len(names):] + names[: rep % len(names)]
@@ -300,13 +301,16 @@ def allocation_ties(ds, solver_cfg) -> dict:
         return int(max(ch[idx][hum].sum(), cr[idx][~hum].sum() + load)), int(inst.dh[idx][hum].sum())
 
     out = {}
-    for name in ("presolve on", "allocation linearization 0"):
+    for name in ("presolve on", "allocation linearization 0", "symmetry + probing at defaults"):
         differ = same_objective = 0
         for d in ds:
             inst = pm.prepare(d, scale)
             qa, _ = pm._allocate(inst, scale, [], base)
             if name == "presolve on":
                 qb, _ = pm._allocate(inst, scale, [], replace(base, presolve=True))
+            elif name == "symmetry + probing at defaults":
+                with _patched(pm, "SEARCH_PARAMS", {}):
+                    qb, _ = pm._allocate(inst, scale, [], base)
             else:
                 with _patched(pm, "_solver", lin0):
                     qb, _ = pm._allocate(inst, scale, [], base)
@@ -340,15 +344,16 @@ def planner_at(rev: str):
 def revision_ab(ds, solver_cfg, base_rev: str, variants: dict | None = None) -> dict:
     """The planner at ``base_rev`` against the working tree's (and any extra variants), per decision, interleaved.
 
-    ``variants``: name -> a planner object with ``plan(d)``. Every plan is
-    compared with the base revision's: same action, spot, assignments,
-    rejects, status, retries and makespan.
+    ``variants``: name -> (planner with ``plan(d)``, context manager factory
+    around each call). Every plan is compared with the base revision's: same
+    action, spot, assignments, rejects, status, retries and makespan.
     """
     from hrcsim import planner as pm
 
     old = planner_at(base_rev)
     cfg = replace(solver_cfg, cache=False)
-    planners = {f"planner.py at {base_rev[:7]}": old.Planner(cfg), "working tree": pm.Planner(cfg)}
+    none = contextlib.nullcontext
+    planners = {f"planner.py at {base_rev[:7]}": (old.Planner(cfg), none), "working tree": (pm.Planner(cfg), none)}
     planners.update(variants or {})
     names = list(planners)
     base = names[0]
@@ -359,9 +364,11 @@ def revision_ab(ds, solver_cfg, base_rev: str, variants: dict | None = None) -> 
         order = names[i % len(names):] + names[: i % len(names)]
         plans = {}
         for name in order:
-            t0 = time.perf_counter()
-            plans[name] = planners[name].plan(d)
-            times[name].append(time.perf_counter() - t0)
+            p, ctx = planners[name]
+            with ctx():
+                t0 = time.perf_counter()
+                plans[name] = p.plan(d)
+                times[name].append(time.perf_counter() - t0)
         for name in names:
             same[name] += _same_plan(plans[name], plans[base])
             a, b = plans[name].makespan, plans[base].makespan
@@ -380,6 +387,136 @@ def revision_ab(ds, solver_cfg, base_rev: str, variants: dict | None = None) -> 
             "same_plans_as_baseline": same[name],
             "same_makespan_as_baseline": same_ms[name],
         }
+    return out
+
+
+# --------------------------------------------------------------------------- hints and model reuse (measured, not adopted)
+
+
+@contextlib.contextmanager
+def _hinting(state: dict):
+    """Around CpSolver.solve: record each model's solution, or hint each model with a recorded one.
+
+    ``state["mode"]``: "record" appends the solution of every solve to
+    ``state["rec"]``; "hint" adds ``state["rec"][k]`` as the full hint of the
+    k-th solve; anything else leaves the solve alone.
+    """
+    from ortools.sat.python import cp_model
+
+    orig = cp_model.CpSolver.solve
+
+    def solve(self, m, *a, **k):
+        if state.get("mode") == "hint":
+            sol = state["rec"][state["k"]]
+            m.proto.solution_hint.vars.extend(range(len(sol)))
+            m.proto.solution_hint.values.extend(sol)
+        r = orig(self, m, *a, **k)
+        if state.get("mode") == "record":
+            state["rec"].append(list(self.response_proto.solution))
+        state["k"] = state.get("k", 0) + 1
+        return r
+
+    with _patched(cp_model.CpSolver, "solve", solve):
+        yield
+
+
+def oracle_hints(ds, solver_cfg) -> dict:
+    """The most hints could give: each model hinted with its own optimal solution, against no hint, interleaved.
+
+    A real warm start (the previous plan of the episode) is a worse hint:
+    the instance has changed since. Also: whether a hint changes *which*
+    optimum comes back, where there are several (ties in the allocation
+    objective, found as the allocations presolve-on returns differently):
+    each is hinted with the other optimum.
+    """
+    from hrcsim import planner as pm
+
+    p = pm.Planner(replace(solver_cfg, cache=False))
+    st: dict = {}
+    t_plain, t_hint, same = [], [], 0
+    with _hinting(st):
+        for j, d in enumerate(ds):
+            st.clear()
+            st.update(mode="record", rec=[])
+            p.plan(d)
+            rec = st["rec"]
+            res = {}
+            for mode in (("plain", "hint") if j % 2 == 0 else ("hint", "plain")):
+                st.clear()
+                st.update(mode=mode, rec=rec, k=0)
+                t0 = time.perf_counter()
+                res[mode] = p.plan(d)
+                (t_hint if mode == "hint" else t_plain).append(time.perf_counter() - t0)
+            same += int(_same_plan(res["plain"], res["hint"]))
+        scale = int(solver_cfg.cost_scale)
+        base = p.params
+        ties = changed = 0
+        for d in ds:
+            inst = pm.prepare(d, scale)
+            st.clear()
+            qa, _ = pm._allocate(inst, scale, [], base)
+            st.update(mode="record", rec=[])
+            qb, _ = pm._allocate(inst, scale, [], replace(base, presolve=True))
+            if qa is None or qb is None or np.array_equal(qa, qb):
+                continue
+            ties += 1
+            st.update(mode="hint", k=0)  # the presolve-on optimum as the hint of the default solve
+            qh, _ = pm._allocate(inst, scale, [], base)
+            changed += int(not np.array_equal(qh, qa))
+    tp, th = np.asarray(t_plain), np.asarray(t_hint)
+    return {
+        "decisions": len(ds),
+        "plain_p50_ms": 1e3 * common.pct(tp, 50),
+        "oracle_hinted_p50_ms": 1e3 * common.pct(th, 50),
+        "total_vs_plain": float(th.sum() / tp.sum()),
+        "median_per_decision_ratio": float(np.median(th / tp)),
+        "same_plans": same,
+        "allocations_with_two_optima": ties,
+        "hint_changed_the_returned_optimum": changed,
+    }
+
+
+def model_reuse(ds, solver_cfg) -> dict:
+    """Per model: Python building, cloning a built model, copying its proto, and CP-SAT's solve.
+
+    A template (build once per structure, copy, patch bounds and
+    coefficients) can save at most the building time less a copy.
+    """
+    from ortools.sat.python import cp_model
+
+    from hrcsim import planner as pm
+
+    T = {"build": [], "clone": [], "copy_proto": [], "solve": []}
+    mark = {}
+    orig_solve, orig_init = cp_model.CpSolver.solve, pm._Model.__init__
+
+    def init(self, *a, **k):
+        mark["t"] = time.perf_counter()
+        orig_init(self, *a, **k)
+
+    def solve(self, m, *a, **k):
+        T["build"].append(time.perf_counter() - mark["t"])
+        t0 = time.perf_counter()
+        m.clone()
+        T["clone"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        copy = pm._Model.__new__(pm._Model)
+        orig_init(copy)
+        copy.proto.copy_from(m.proto)
+        T["copy_proto"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        r = orig_solve(self, m, *a, **k)
+        T["solve"].append(time.perf_counter() - t0)
+        return r
+
+    p = pm.Planner(replace(solver_cfg, cache=False))
+    with _patched(cp_model.CpSolver, "solve", solve), _patched(pm._Model, "__init__", init):
+        for d in ds:
+            p.plan(d)
+    out = {"decisions": len(ds), "models": len(T["solve"])}
+    for k, v in T.items():
+        out[f"{k}_ms_p50"] = 1e3 * common.pct(v, 50)
+        out[f"{k}_ms_mean"] = 1e3 * float(np.mean(v))
     return out
 
 
@@ -513,6 +650,7 @@ def main(argv=None) -> int:
     ap.add_argument("--decisions", type=Path, default=Path(__file__).resolve().parent / "data" / "decisions.npz")
     ap.add_argument("--limit", type=int, default=1500, help="recorded decisions in the solver A/B and profile")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--e2e-variants", default="", help="comma-separated names of E2E_VARIANTS (default: all)")
     ap.add_argument("--base-rev", default="28a7e48", help="git revision of hrcsim/planner.py for --part ab")
     ap.add_argument("--out", type=Path, default=common.RESULTS / "speedups.json")
     a = ap.parse_args(argv)
@@ -520,28 +658,38 @@ def main(argv=None) -> int:
     doc = {"schema": "hrcsim-bench-speedups/1", "created": common.now(), "machine": common.machine(),
            "git": common.git_state(), "overrides": a.set}
     if a.out.exists():  # keep the parts not rerun
-        import json
-
         old = json.loads(a.out.read_text())
-        doc.update({k: v for k, v in old.items() if k in ("e2e", "solver", "profile", "ab", "cells") and k not in parts})
+        doc.update({k: v for k, v in old.items() if k in ("e2e", "solver", "profile", "ab", "cells", "hints", "reuse") and k not in parts})
     cfg = common.compose(*a.set)
-    if parts & {"solver", "profile", "ab"}:
+    if parts & {"solver", "profile", "ab", "hints", "reuse"}:
         df = common.load_decisions(a.decisions)
         from benchmarks.milp_baseline import pick
 
         ds = [df.decisions[i] for i in pick(len(df.decisions), a.limit, seed=2)]
     if "ab" in parts:
-        doc["ab"] = revision_ab(ds, cfg.solver, a.base_rev)
+        from hrcsim import planner as pm
+
+        doc["ab"] = revision_ab(ds, cfg.solver, a.base_rev, {
+            "working tree, CP-SAT symmetry + probing at defaults": (
+                pm.Planner(replace(cfg.solver, cache=False)), lambda: _patched(pm, "SEARCH_PARAMS", {})),
+        })
+        doc["ab"]["allocation_ties"] = allocation_ties(ds, cfg.solver)
         print_solver(doc["ab"])
     if "solver" in parts:
         doc["solver"] = solver_ab(ds, cfg.solver)
         doc["solver"]["allocation_ties"] = allocation_ties(ds, cfg.solver)
         print_solver(doc["solver"])
+    if "hints" in parts:
+        doc["hints"] = oracle_hints(ds[:500], cfg.solver)
+        print(json.dumps(doc["hints"], indent=1, default=common._jsonable))
+    if "reuse" in parts:
+        doc["reuse"] = model_reuse(ds[:600], cfg.solver)
+        print(json.dumps(doc["reuse"], indent=1, default=common._jsonable))
     if "cells" in parts:
         doc["cells"] = cells_sequential(a.humans, a.repeats, a.set)
         print_cells(doc["cells"])
     if "e2e" in parts:
-        doc["e2e"] = e2e(a.humans, a.repeats, a.set)
+        doc["e2e"] = e2e(a.humans, a.repeats, a.set, a.e2e_variants.split(",") if a.e2e_variants else None)
         print_e2e(doc["e2e"])
     if "profile" in parts:
         doc["profile"] = {
