@@ -46,6 +46,9 @@ CARRIED_HALF_M = 0.11  # the block an agent carries, drawn above its head
 CARRIED_Z_M = (1.85, 1.35)  # above the human's capsule / the robot's torso
 LIGHT_RADIUS_M = 0.16
 HUMAN_RGBA = (0.2, 0.2, 0.25, 1.0)  # dark, so that no block colour is mistaken for the human
+TRAIL_RGB = ((60, 60, 150), (150, 150, 150))  # paths of the last TRAIL_S seconds: human, robot
+TRAIL_S = 30.0
+TRAIL_EVERY_S = 0.5  # spacing of the recorded positions
 LIGHT_OFF_RGBA = (0.3, 0.08, 0.08, 1.0)
 LIGHT_ON_RGBA = (1.0, 0.0, 0.0, 1.0)
 TILE_WHITE = 0.5  # tile colour = TILE_WHITE * white + (1 - TILE_WHITE) * pattern colour
@@ -197,6 +200,7 @@ class Frame:
     carried: np.ndarray  # (2,) color index each agent carries, -1 none
     light_on: bool
     lines: list = field(default_factory=list)  # caption text, one entry a line
+    trail: np.ndarray | None = None  # (n, 2, 2) recent (human, robot) xy, oldest first, drawn as paths
 
 
 class RoomRenderer:
@@ -303,6 +307,11 @@ class RoomRenderer:
         # The close-up's outline in the room view.
         (r0, c0), (r1, c1) = self.project_room((SA_VIEW[0], SA_VIEW[3])), self.project_room((SA_VIEW[1], SA_VIEW[2]))
         draw.rectangle([c0, r0, c1, r1], outline=(40, 40, 40))
+        # Where each agent has just been, in the room view.
+        if f.trail is not None and len(f.trail) > 1:
+            for a, rgb in enumerate(TRAIL_RGB):
+                pts = [self.project_room(p)[::-1] for p in f.trail[:, a]]
+                draw.line(pts, fill=rgb, width=2)
         # Who is who, in the room view.
         for a, name in enumerate(("human", "robot")):
             r, c = self.project_room(f.qpos[self.qpos_adr[a]])
@@ -563,6 +572,8 @@ class Replay:
         import mujoco
 
         m, d = self.model, self.data
+        trail_every = max(1, int(round(TRAIL_EVERY_S / self.dt)))
+        self.history_t, self.history_xy = [0.0], [self.room.home_qpos[self.room.qpos_adr].copy()]
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.room.home_qpos
         mujoco.mj_forward(m, d)
@@ -594,9 +605,18 @@ class Replay:
                 ks = np.asarray(k).copy()
                 mujoco.mj_step(m, d)
                 step += 1
+                if step % trail_every == 0:
+                    self.history_t.append(step * self.dt)
+                    self.history_xy.append(d.qpos[self.room.qpos_adr].copy())
             t_now = step * self.dt
             light = any(s - STEP_HOLD_S <= t_now < e for s, e in lit)
             yield t_now, d.qpos.copy(), light
+
+    def trail(self, t: float, span_s: float = TRAIL_S) -> np.ndarray:
+        """(n, 2, 2) positions recorded by ``run`` in the last ``span_s`` seconds up to ``t``."""
+        ts = np.asarray(self.history_t)
+        keep = (ts >= t - span_s) & (ts <= t + STEP_HOLD_S)
+        return np.asarray(self.history_xy)[keep]
 
     def _targets(self, goal, outbound):
         """(2, W, 2) waypoints and (2,) counts of each agent's current leg (None: hold at SA)."""
@@ -733,7 +753,8 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
     with RoomRenderer(room, target, int(rcfg.height)) as ren:
         for i, (t, qpos, light) in enumerate(replay.run(times)):
             blocks, carried, doing = replay.state_at(t)
-            f = Frame(t, qpos, blocks, carried, light, _caption(replay, t, t_last, qpos, blocks, carried, doing, light))
+            lines = _caption(replay, t, t_last, qpos, blocks, carried, doing, light)
+            f = Frame(t, qpos, blocks, carried, light, lines, replay.trail(t))
             img = ren.render(f)
             states.append(f)
             if rcfg.frames:

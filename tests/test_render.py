@@ -236,3 +236,11 @@ def test_a_gl_backend_that_cannot_render_is_a_clear_error(tmp_path):
     msg = p.stdout + p.stderr
     assert "MUJOCO_GL=glfw" in msg and "Traceback" not in msg
     assert not (tmp_path / "gantt.png").exists()
+
+
+def test_trail_is_the_last_half_minute_of_the_replayed_path(replay, trace):
+    t, q, _ = trace[-1]
+    tr = replay.trail(t)
+    assert len(tr) == int(render.TRAIL_S / render.TRAIL_EVERY_S) + 1
+    assert np.allclose(tr[-1], q[replay.room.qpos_adr])  # it ends where the agents are
+    assert np.allclose(replay.trail(0.0), replay.room.home_qpos[replay.room.qpos_adr][None])
