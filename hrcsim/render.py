@@ -478,19 +478,19 @@ class Replay:
         return self.room.path_length(agent, place) / self.speed[agent] + 1.5 * tau
 
     def _schedule(self) -> list[list[Move]]:
-        t = self.task
+        tk = self.task
         moves: list[list[Move]] = [[], []]
         for a in self.acts:
             if a.t_end <= a.t_start + STEP_HOLD_S or a.spot < 0:
                 continue
-            if a.agent == 0 and a.act in (t.H_DO, t.H_DO_ASSIGNED, t.H_RETURN):
+            if a.agent == 0 and a.act in (tk.H_DO, tk.H_DO_ASSIGNED, tk.H_RETURN):
                 place = self.human_table[max(a.color, 0)]
                 leg = self._leg_s(0, place)
                 back = a.t_start + leg + 0.5 * self.d_handle / self.speed[0]
                 back = min(back, a.t_end - leg)
                 moves[0] += [Move(a.t_start, place, True), Move(max(back, a.t_start), place, False)]
-            elif a.agent == 1 and a.act in (t.R_DO, t.R_DO_ASSIGNED, t.R_RETURN):
-                place = "conveyor" if a.act == t.R_RETURN else self.robot_table[int(self.target[a.spot])]
+            elif a.agent == 1 and a.act in (tk.R_DO, tk.R_DO_ASSIGNED, tk.R_RETURN):
+                place = "conveyor" if a.act == tk.R_RETURN else self.robot_table[int(self.target[a.spot])]
                 leg = self._leg_s(1, place)
                 at_start = np.isfinite(a.sa_start) and a.sa_start <= a.t_start + STEP_HOLD_S
                 if at_start:  # picks the block up at the shared area first, then goes
