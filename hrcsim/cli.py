@@ -78,7 +78,7 @@ def _timing_line(r) -> str:
         f"wall {t.total_s:.1f} s: stepping {t.stepping_s:.1f} s, planning {t.planning_s:.1f} s, "
         f"transfer {t.transfer_s:.2f} s, compile {t.compile_s:.1f} s, rest {t.rest_s:.1f} s; "
         f"{t.rounds} rounds, {t.decisions} decisions, {r.pool['solved']} solved, "
-        f"{r.pool['cache_hits']} cache hits"
+        f"{r.pool['cache_hits']} cache hits; {r.sharding.get('devices', 1)} device(s)"
     )
 
 
@@ -152,7 +152,8 @@ def task_run(cfg) -> None:
 
     m = manifest.write(
         out, cfg_dict, paths, cell=asdict(cell), overrides=_job_overrides(),
-        wall_s=round(time.perf_counter() - t0, 3), extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}},
+        wall_s=round(time.perf_counter() - t0, 3),
+        extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}, "sharding": r.sharding},
     )
     print(f"  wrote {m}")
 

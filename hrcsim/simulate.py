@@ -239,11 +239,12 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
     when the run is complete), and only the episode table is kept in memory.
     """
     t_start = time.perf_counter()
+    mesh = device_mesh(cfg)
     scen, eng, pool = build(cfg)
     if table is None:
         table = population.episodes(cells, n)
     total = len(table)
-    rounds = Rounds(eng, device_mesh(cfg))
+    rounds = Rounds(eng, mesh)
     n_batches, batch = batches(total, min(int(cfg.batch_size), total), rounds.n_devices)
     timing = Timing()
     frames, trajs, acts = [], [], []

@@ -49,6 +49,8 @@ def test_help_lists_config_groups():
         ("scenario.pattern=Q", ["scenario.pattern='Q'", "'B'"]),
         ("n_humans=0", ["n_humans=0", ">= 1"]),
         ("planner=greedy", ["greedy"]),
+        ("devices=two", ["devices='two'", "'all'"]),
+        ("devices=3", ["devices='3'", "1 to 1"]),  # more devices than JAX sees (one CPU here)
     ],
 )
 def test_bad_input_fails_before_work_with_a_message(override, words, tmp_path):

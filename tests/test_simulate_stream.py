@@ -17,6 +17,13 @@ from conftest import compose_cfg
 from hrcsim import population, results, simulate
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def _cli_with_sigint(*args) -> list[str]:
+    """The ``hrcsim`` command with Python's SIGINT handler, even if started where SIGINT is ignored."""
+    code = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "runpy.run_module('hrcsim.cli', run_name='__main__', alter_sys=True)")
+    return [sys.executable, "-c", code, *args]
 TABLES = ("episodes", "trajectories", "actions")
 
 
@@ -119,8 +126,8 @@ def test_interrupted_simulate_leaves_no_final_file(tmp_path):
 @pytest.mark.slow
 def test_sigint_to_a_run_leaves_no_partial_parquet(tmp_path):
     out = tmp_path / "cell"
-    args = [sys.executable, "-m", "hrcsim.cli", "run", "n_humans=40", "batch_size=4", f"out={out}",
-            "solver.processes=1", "dynamics=event"]
+    args = _cli_with_sigint("run", "n_humans=40", "batch_size=4", f"out={out}", "solver.processes=1",
+                            "dynamics=event")
     proc = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:

@@ -18,6 +18,13 @@ from hrcsim import manifest, sweep
 REPO = Path(__file__).resolve().parent.parent
 
 
+def _cli_with_sigint(*args) -> list[str]:
+    """The ``hrcsim`` command with Python's SIGINT handler, even if started where SIGINT is ignored."""
+    code = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "runpy.run_module('hrcsim.cli', run_name='__main__', alter_sys=True)")
+    return [sys.executable, "-c", code, *args]
+
+
 def hrcsim(*args, timeout=600):
     return subprocess.run(
         # dynamics=event: these tests are about sweeps, not physics (the default is mjx)
@@ -227,8 +234,8 @@ def test_sigint_sweep_exits_cleanly_and_resumes_only_missing_cells(tmp_path):
     out = tmp_path / "sweep"
     # the second cell is ten batches long: the interrupt lands while its tables are half streamed
     f = sweep_file(tmp_path, "params:\n  n_humans: [4, 40]\n")
-    args = [sys.executable, "-m", "hrcsim.cli", "sweep", str(f), f"out={out}", "batch_size=4", "quiet=true",
-            "solver.processes=1", "dynamics=event"]
+    args = _cli_with_sigint("sweep", str(f), f"out={out}", "batch_size=4", "quiet=true", "solver.processes=1",
+                            "dynamics=event")
     proc = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     first = out / "pf0.6_pe0.1_adaptive_n_humans4"
