@@ -49,7 +49,24 @@ E2E_VARIANTS = {  # name -> (Hydra overrides, CpModel aliases off in this proces
     "processes=1": (["solver.processes=1"], False),
     # (hrcsim.planner builds its models without the aliases since 548f28a: the last
     # variant of the earlier runs, "processes=1, no CpModel aliases", is the planner now)
+    "processes=1; planner.py at 28a7e48": (["solver.processes=1"], False),
 }
+BASE_REV = "28a7e48"  # the planner before this round's speed-ups
+
+
+@contextlib.contextmanager
+def planner_module(mod):
+    """The pool plans with ``mod`` (another revision of hrcsim/planner.py) in this process."""
+    from hrcsim import pool as pool_mod
+
+    with _patched(pool_mod, "planner_mod", mod):
+        yield
+
+
+def e2e_context(name: str):
+    if name.endswith("planner.py at " + BASE_REV):
+        return planner_module(planner_at(BASE_REV))
+    return no_cpmodel_aliases() if E2E_VARIANTS[name][1] else contextlib.nullcontext()
 
 
 # --------------------------------------------------------------------------- end to end
@@ -67,7 +84,7 @@ def e2e(humans: int, repeats: int, base_overrides: list[str], names: list[str] |
             cfg = common.compose(*base_overrides, *overrides)
             cells, per_cell = common.population(cfg, "study", humans * 27)
             cpu0 = common.cpu_times()
-            with (no_cpmodel_aliases() if no_aliases else contextlib.nullcontext()):
+            with e2e_context(name):
                 r = run_once(cfg, cells, per_cell)
             r["cpu_share"] = common.cpu_share(cpu0, common.cpu_times())
             r["fresh_solve_ms_p50"] = 1e3 * common.pct(r.pop("fresh_solve_s"), 50)
@@ -111,7 +128,7 @@ def summarize_e2e(runs: dict, humans: int, repeats: int) -> dict:
             "planning_paired_ratio_median": paired(name, "baseline"),
             "per_repeat": rs,
         }
-        if name == "processes=1, no CpModel aliases" and "processes=1" in runs:
+        if name != "processes=1" and "processes=1" in runs:
             v["planning_paired_ratio_vs_processes1"] = paired(name, "processes=1")
         out["variants"][name] = v
     return out
@@ -654,6 +671,8 @@ def main(argv=None) -> int:
     ap.add_argument("--base-rev", default="28a7e48", help="git revision of hrcsim/planner.py for --part ab")
     ap.add_argument("--out", type=Path, default=common.RESULTS / "speedups.json")
     a = ap.parse_args(argv)
+    if not any(o.split("=", 1)[0].lstrip("+") == "dynamics" for o in a.set):
+        a.set = ["dynamics=event", *a.set]  # the planner's benchmark; the config's default is mjx since 482acb9
     parts = set(a.part.split(","))
     doc = {"schema": "hrcsim-bench-speedups/1", "created": common.now(), "machine": common.machine(),
            "git": common.git_state(), "overrides": a.set}

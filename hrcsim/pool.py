@@ -54,6 +54,14 @@ def clear_shared_plans() -> None:
     _SHARED.clear()
 
 
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS tells it, else the CPU count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
 def _digest(key: bytes) -> bytes:
     """16 bytes for the 448 of a canonical key (BLAKE2b: no collision in any feasible number of plans)."""
     return hashlib.blake2b(key, digest_size=16).digest()
@@ -86,7 +94,7 @@ class DecisionPool:
         self.use_cache = bool(solver_cfg.cache)
         self.min_batch = int(solver_cfg.min_batch_for_pool)
         n = int(solver_cfg.processes)
-        self.n_procs = n if n > 0 else (os.cpu_count() or 1)
+        self.n_procs = n if n > 0 else usable_cores()
         self.local = planner_mod.Planner(_no_cache(solver_cfg))
         self.cache = shared_plans(solver_cfg)  # digest of the canonical key -> plan
         self.seen: set[bytes] = set()  # digests of this pool's decisions: its cache hits are repeats of these
