@@ -200,12 +200,15 @@ def task_render(cfg) -> None:
             _fail(str(exc))
     import numpy as np
 
-    from hrcsim import population, results, scenario, simulate, timeline
+    from hrcsim import population, results, scenario, simulate, timeline, validate
 
     cell = population.cell_from_config(obj.human, obj.planner)
     k = int(obj.episode_index)
     table = population.EpisodeTable(cell=np.array([0]), index=np.array([k]), cells=(cell,))
-    r = simulate.simulate(obj, [cell], progress=None, table=table)
+    try:
+        r = simulate.simulate(obj, [cell], progress=None, table=table)
+    except validate.ConfigError as exc:  # e.g. more devices than JAX sees
+        _fail(str(exc))
     out = _out_dir(obj)
     out.mkdir(parents=True, exist_ok=True)
     e = r.episodes.iloc[0]

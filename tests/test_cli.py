@@ -87,3 +87,11 @@ def test_render_writes_gantt_and_beliefs(tmp_path):
         assert (tmp_path / name).stat().st_size > 0
     acts = pd.read_csv(tmp_path / "actions.csv")
     assert {"H1", "R1"} <= set(acts.action)
+
+
+def test_render_with_more_devices_than_jax_sees_fails_with_a_message(tmp_path):
+    p = hrcsim("render", "devices=3", "dynamics=event", f"out={tmp_path}", "render.frames=false", "render.gif=false")
+    msg = p.stdout + p.stderr
+    assert p.returncode == 2 and "Traceback" not in msg
+    assert "devices='3'" in msg and "1 to 1" in msg
+    assert not (tmp_path / "gantt.png").exists()
