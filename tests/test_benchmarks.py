@@ -101,3 +101,37 @@ def test_milp_baseline_agrees_with_cpsat_on_small_instances(tmp_path):
     back = common.load_decisions(path)
     assert back.meta == {"n": len(ds)} and list(back.extra["k"]) == list(range(len(ds)))
     assert all(planner.cache_key(a, 100) == planner.cache_key(b, 100) for a, b in zip(ds, back.decisions))
+
+
+def _runs(shift: float, seed: int = 0):
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for planner_name in ("adaptive", "nonadaptive_e0"):
+        for pf in (0.3, 0.9):
+            x = rng.normal(5.0, 1.0, 400)
+            rows.append(pd.DataFrame({"planner": planner_name, "p_follow": pf, "p_error": 0.4, "m": x}))
+    a = pd.concat(rows, ignore_index=True)
+    b = a.assign(m=a.m + shift)
+    return a, b
+
+
+def test_xcheck_counts_agreeing_and_disagreeing_cells():
+    from benchmarks import xcheck
+
+    a, b = _runs(0.0)
+    same = xcheck.compare(a, b, metrics=("m",))["m"]
+    assert same["cells"] == 4 and same["ci_overlap"] == 4 and same["z_below_1.96"] == 4 and same["mean_diff"] == 0
+    a, b = _runs(1.0)  # 1 sd apart with 400 per cell: far outside both CIs
+    far = xcheck.compare(a, b, metrics=("m",))["m"]
+    assert far["ci_overlap"] == 0 and far["z_below_1.96"] == 0
+    assert far["min_diff"] == pytest.approx(1.0) and far["max_diff"] == pytest.approx(1.0)
+
+
+def test_xcheck_refuses_runs_of_different_cells():
+    from benchmarks import xcheck
+
+    a, b = _runs(0.0)
+    with pytest.raises(SystemExit, match="different cells"):
+        xcheck.compare(a, b[b.p_follow == 0.3], metrics=("m",))
