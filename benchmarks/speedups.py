@@ -260,9 +260,9 @@ def _same_plan(a, b) -> bool:
     )
 
 
-def solver_ab(ds, solver_cfg) -> dict:
-    variants = solver_variants(solver_cfg)
-    names = list(variants)
+def interleaved_ab(planners: dict, ds, base: str) -> dict:
+    """Every decision through every (planner, context) in rotating order; times and plan agreement vs ``base``."""
+    names = list(planners)
     times = {k: [] for k in names}
     same = {k: 0 for k in names}
     same_ms = {k: 0 for k in names}
@@ -270,16 +270,16 @@ def solver_ab(ds, solver_cfg) -> dict:
         order = names[i % len(names):] + names[: i % len(names)]
         plans = {}
         for name in order:
-            p, ctx = variants[name]
+            p, ctx = planners[name]
             with ctx():
                 t0 = time.perf_counter()
                 plans[name] = p.plan(d)
                 times[name].append(time.perf_counter() - t0)
         for name in names:
-            same[name] += _same_plan(plans[name], plans["baseline"])
-            a, b = plans[name].makespan, plans["baseline"].makespan
+            same[name] += _same_plan(plans[name], plans[base])
+            a, b = plans[name].makespan, plans[base].makespan
             same_ms[name] += bool((np.isnan(a) and np.isnan(b)) or a == b)
-    base = np.asarray(times["baseline"])
+    t_base = np.asarray(times[base])
     out = {"decisions": len(ds), "variants": {}}
     for name in names:
         t = np.asarray(times[name])
@@ -288,12 +288,16 @@ def solver_ab(ds, solver_cfg) -> dict:
             "p90_ms": 1e3 * common.pct(t, 90),
             "p99_ms": 1e3 * common.pct(t, 99),
             "mean_ms": 1e3 * float(t.mean()),
-            "total_vs_baseline": float(t.sum() / base.sum()),
-            "median_per_decision_ratio": float(np.median(t / base)),
+            "total_vs_baseline": float(t.sum() / t_base.sum()),
+            "median_per_decision_ratio": float(np.median(t / t_base)),
             "same_plans_as_baseline": same[name],
             "same_makespan_as_baseline": same_ms[name],
         }
     return out
+
+
+def solver_ab(ds, solver_cfg) -> dict:
+    return interleaved_ab(solver_variants(solver_cfg), ds, "baseline")
 
 
 def allocation_ties(ds, solver_cfg) -> dict:
@@ -372,39 +376,8 @@ def revision_ab(ds, solver_cfg, base_rev: str, variants: dict | None = None) -> 
     none = contextlib.nullcontext
     planners = {f"planner.py at {base_rev[:7]}": (old.Planner(cfg), none), "working tree": (pm.Planner(cfg), none)}
     planners.update(variants or {})
-    names = list(planners)
-    base = names[0]
-    times = {k: [] for k in names}
-    same = {k: 0 for k in names}
-    same_ms = {k: 0 for k in names}
-    for i, d in enumerate(ds):
-        order = names[i % len(names):] + names[: i % len(names)]
-        plans = {}
-        for name in order:
-            p, ctx = planners[name]
-            with ctx():
-                t0 = time.perf_counter()
-                plans[name] = p.plan(d)
-                times[name].append(time.perf_counter() - t0)
-        for name in names:
-            same[name] += _same_plan(plans[name], plans[base])
-            a, b = plans[name].makespan, plans[base].makespan
-            same_ms[name] += bool((np.isnan(a) and np.isnan(b)) or a == b)
-    t_base = np.asarray(times[base])
-    out = {"decisions": len(ds), "base_rev": base_rev, "variants": {}}
-    for name in names:
-        t = np.asarray(times[name])
-        out["variants"][name] = {
-            "p50_ms": 1e3 * common.pct(t, 50),
-            "p90_ms": 1e3 * common.pct(t, 90),
-            "p99_ms": 1e3 * common.pct(t, 99),
-            "mean_ms": 1e3 * float(t.mean()),
-            "total_vs_baseline": float(t.sum() / t_base.sum()),
-            "median_per_decision_ratio": float(np.median(t / t_base)),
-            "same_plans_as_baseline": same[name],
-            "same_makespan_as_baseline": same_ms[name],
-        }
-    return out
+    out = interleaved_ab(planners, ds, next(iter(planners)))
+    return {"decisions": out["decisions"], "base_rev": base_rev, "variants": out["variants"]}
 
 
 # --------------------------------------------------------------------------- hints and model reuse (measured, not adopted)
