@@ -21,9 +21,11 @@ if [ -n "${SIZES:-}" ]; then
   echo "scaling rc=$?" >> "$OUT/scaling.txt"
 fi
 if [ -n "${N_XCHECK:-}" ]; then
-  for dyn in event mjx; do
+  # event_nominal: the event backend with dynamics.kinematics=nominal (the planner's times exactly)
+  for dyn in ${XCHECK_DYNS:-event mjx}; do
+    case $dyn in event_nominal) ov="dynamics=event dynamics.kinematics=nominal";; *) ov="dynamics=$dyn";; esac
     { timed "xcheck $dyn" timeout "${T_XCHECK:-200}" python3 -m hrcsim.cli study \
-        n_humans=$N_XCHECK dynamics=$dyn solver.processes=$P batch_size=8192 quiet=true out=/tmp/x_$dyn
+        n_humans=$N_XCHECK $ov solver.processes=$P batch_size=8192 quiet=true out=/tmp/x_$dyn
       echo "xcheck $dyn rc=$?"; } >> "$OUT/xcheck.txt" 2>&1
     cp /tmp/x_$dyn/episodes.parquet "$OUT/xcheck_${dyn}.parquet" 2>/dev/null
   done

@@ -118,6 +118,7 @@ class SolverConfig:
     processes: int = 0  # worker processes for a batch of decisions; 0 = one per core
     min_batch_for_pool: int = 64  # fewer pending decisions than this are solved in-process
     cache: bool = True
+    schedule_memo: bool = True  # reuse a schedule across decisions that differ only in beliefs (exact)
 
 
 @dataclass
@@ -126,6 +127,8 @@ class DynamicsConfig:
 
     name: str = "event"  # event | mjx
     duration_noise: float = 0.0  # relative sd of human/robot durations (event dynamics)
+    # event: room = travel transients and red-light zone of the MJX room in closed form; nominal = planner times
+    kinematics: str = "room"
     # mjx only (docs/mjx.md): one control and one MJX step per period; every timer is a whole period.
     control_period_s: float = 0.05
     robot_speed_mps: float = 0.4  # robot base speed cap (study planner: 20 s more for 8 m more)

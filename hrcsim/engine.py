@@ -97,6 +97,7 @@ class EpisodeState(NamedTuple):
     h_end: jax.Array
     h_start: jax.Array
     h_waiting: jax.Array
+    h_at_light: jax.Array  # bool: back at SA, waiting for the red light to go off (event)
     p_follow: jax.Array  # current behaviour (after any drift)
     p_error: jax.Array
     drifted: jax.Array
@@ -188,6 +189,8 @@ class Engine:
             colors=self.colors,
         )
         self.physical = bool(getattr(dynamics, "physical", False))
+        # Event with room kinematics: ties between a human at the light and the robot go to the robot.
+        self.light_tie_to_robot = not self.physical and getattr(dynamics, "kinematics", "nominal") == "room"
         self.steps_per_iteration = int(getattr(dynamics, "steps_per_iteration", 1))
         if self.physical:
             self.advance = jax.jit(self._advance_batch)
@@ -217,6 +220,7 @@ class Engine:
             h_end=INF,
             h_start=zf,
             h_waiting=jnp.bool_(False),
+            h_at_light=jnp.bool_(False),
             p_follow=ep.human.p_follow.astype(jnp.float32),
             p_error=ep.human.p_error.astype(jnp.float32),
             drifted=jnp.bool_(False),
@@ -326,8 +330,8 @@ class Engine:
             h_end = INF
             travel = s.h_travel  # measured step by step
         else:
-            phys = {}
-            h_end = jnp.where(none, INF, s.t + dur)
+            phys = dict(h_eta=jnp.where(none, INF, s.t + dur))
+            h_end = jnp.where(none, INF, s.t + dur + self.dyn.human_lag(ep.dyn, act))
             travel = s.h_travel + self.dyn.human_travel(act, color)
         n = s.n._replace(
             assigned_to_robot=s.n.assigned_to_robot + (act == task.H_ASSIGN),
@@ -377,7 +381,11 @@ class Engine:
         stuck = ~jnp.isfinite(t_new)
         t_new = jnp.where(stuck, s.t, t_new)
         human_first = (th <= tr) & ~stuck
-        robot_ev = (tr < th) & ~stuck
+        if self.light_tie_to_robot:
+            # The light goes off as the robot ends an action at SA; a human waiting for it gives
+            # way: the robot's next action (driving off through the zone) starts first.
+            human_first = human_first & ~((th == tr) & s.h_at_light)
+        robot_ev = ~human_first & jnp.isfinite(tr) & ~stuck
         dt = t_new - s.t
         h_idle = s.h_idle + jnp.where(s.h_act == task.H_NONE, dt, 0.0)
         r_idle = s.r_idle + jnp.where((s.r_phase == R_IDLE) | (s.r_phase == R_WAIT_FIRST), dt, 0.0)
@@ -386,9 +394,11 @@ class Engine:
         # Human event: an action at the shared area waits while the robot is there (red light).
         h_phys = (s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED) | (s.h_act == task.H_RETURN)
         if self.physical:
-            red = jnp.bool_(False)  # the human waited at SA in the stepped phases (_physics)
+            red = in_sa = jnp.bool_(False)  # the human waited at SA in the stepped phases (_physics)
         else:
-            red = (s.r_phase == R_BUSY) & (s.r_sa_start <= t_new) & (t_new < s.r_sa_end)
+            in_sa = (s.r_sa_start <= t_new) & (t_new < s.r_sa_end)
+            red = (s.r_phase == R_BUSY) & (in_sa | ((s.r_pass_start <= t_new) & (t_new < s.r_pass_end)))
+        light_off = jnp.where(in_sa, s.r_sa_end, s.r_pass_end)
         h_blocked = human_first & h_phys & red
         h_done = human_first & ~h_blocked
         place = h_done & ((s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED))
@@ -435,7 +445,7 @@ class Engine:
         h_row = _row(s.h_start, t_new, AGENT_HUMAN, s.h_act, s.h_spot, s.h_color, s.h_wrong, jnp.nan, jnp.nan,
                      jnp.nan, jnp.nan)
         r_color = jnp.where(r_ret, returned, self.colors[rs])
-        passes = (s.r_pass_start, s.r_pass_end) if self.physical else (jnp.nan, jnp.nan)
+        passes = tuple(jnp.where(jnp.isfinite(x), x, jnp.nan) for x in (s.r_pass_start, s.r_pass_end))
         r_row = _row(s.r_start, t_new, AGENT_ROBOT, s.r_act, s.r_spot, r_color, False, s.r_sa_start, s.r_sa_end,
                      *passes)
         log, n_log = _log_rows(s.log, s.n_log, jnp.stack([h_row, r_row]), jnp.stack([h_done, robot_ev]))
@@ -456,9 +466,6 @@ class Engine:
             phys = dict(
                 h_ph=jnp.where(h_done, PH_NONE, s.h_ph),
                 r_ph=jnp.where(robot_ev, PH_NONE, s.r_ph),
-                h_eta=jnp.where(h_done, INF, s.h_eta),
-                r_pass_start=jnp.where(robot_ev, INF, s.r_pass_start),
-                r_pass_end=jnp.where(robot_ev, INF, s.r_pass_end),
                 red_margin=jnp.where((place | hret) & busy, jnp.minimum(s.red_margin, dist), s.red_margin),
             )
         return s._replace(
@@ -470,15 +477,19 @@ class Engine:
             human_stock=human_stock,
             h_act=jnp.where(h_done, task.H_NONE, s.h_act),
             h_spot=jnp.where(h_done, -1, s.h_spot),
-            h_end=jnp.where(h_blocked, s.r_sa_end, jnp.where(h_done, INF, s.h_end)),
+            h_end=jnp.where(h_blocked, light_off, jnp.where(h_done, INF, s.h_end)),
+            h_at_light=jnp.where(h_blocked, True, jnp.where(h_done, False, s.h_at_light)),
+            h_eta=jnp.where(h_done, INF, s.h_eta),
             h_waiting=jnp.where(h_done | robot_ev, False, s.h_waiting),
-            h_red_wait=s.h_red_wait + jnp.where(h_blocked, s.r_sa_end - t_new, 0.0),
+            h_red_wait=s.h_red_wait + jnp.where(h_blocked, light_off - t_new, 0.0),
             r_phase=r_phase,
             r_act=jnp.where(robot_ev, task.R_NONE, s.r_act),
             r_spot=jnp.where(robot_ev, -1, s.r_spot),
             r_end=jnp.where(robot_ev, INF, s.r_end),
             r_sa_start=jnp.where(robot_ev, INF, s.r_sa_start),
             r_sa_end=jnp.where(robot_ev, INF, s.r_sa_end),
+            r_pass_start=jnp.where(robot_ev, INF, s.r_pass_start),
+            r_pass_end=jnp.where(robot_ev, INF, s.r_pass_end),
             belief=belief,
             n=n,
             placed=placed,
@@ -678,7 +689,7 @@ class Engine:
 
     def _view(self, ep: EpisodeParams, s: EpisodeState) -> DecisionView:
         hs = self._human_busy_spot(s)
-        end = s.h_eta if self.physical else s.h_end  # mjx: the nominal end (its real end is not known yet)
+        end = s.h_eta  # the nominal end: neither the transients nor a red-light wait are the planner's
         remaining = jnp.where(s.h_act != task.H_NONE, jnp.maximum(end - s.t, 0.0), 0.0)
         return DecisionView(
             pending=(s.status == task.RUNNING) & (s.r_phase == R_NEEDS_PLAN),
@@ -711,7 +722,7 @@ class Engine:
         physical = action != task.R_NONE
         n_assigned = s.n.assigned_to_human + assign.sum()
 
-        dur, sa0, sa1 = self.dyn.robot_timing(action, spot, k_dur)
+        dur, sa0, sa1, pass0, pass1 = self.dyn.robot_timing(action, spot, k_dur)
         places = (action == task.R_DO) | (action == task.R_DO_ASSIGNED)
         # Doing a spot it had assigned to the human cancels that assignment (R5).
         took_back = places & (s.spot_state[sp] == task.ASSIGNED_HUMAN)
@@ -766,7 +777,10 @@ class Engine:
             sa_end = jnp.where(start, INF, s.r_sa_end)
             r_travel = s.r_travel  # measured step by step
         else:
-            phys = {}
+            phys = dict(
+                r_pass_start=jnp.where(start, s.t + pass0, s.r_pass_start),
+                r_pass_end=jnp.where(start, s.t + pass1, s.r_pass_end),
+            )
             r_end = jnp.where(start, s.t + dur, s.r_end)
             sa_start = jnp.where(start, s.t + sa0, s.r_sa_start)
             sa_end = jnp.where(start, s.t + sa1, s.r_sa_end)

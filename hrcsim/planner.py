@@ -58,6 +58,8 @@ SCHEDULE_LINEARIZATION_LEVEL = 0
 # models this small and cost about a tenth of a solve (benchmarks/README.md).
 SEARCH_PARAMS = {"symmetry_level": 0, "cp_model_probing_level": 0}
 
+SCHEDULE_MEMO_MAX = 100_000  # schedules kept per planner (about 1 kB each); when full, the oldest half goes
+
 _PRED = task.predecessor()
 
 
@@ -478,6 +480,20 @@ def plan_from_schedule(inst: Instance, sch: Schedule, alloc_status: str, retries
     )
 
 
+def schedule_key(inst: Instance, q: np.ndarray) -> bytes:
+    """Canonical bytes of everything ``_schedule`` reads: no beliefs or cost constants.
+
+    Decisions of humans whose beliefs differ but whose allocation comes out
+    the same share their schedule (about half of the schedule solves of an
+    adaptive cell at P_error 0.8; benchmarks/README.md).
+    """
+    used = inst.in_i | inst.corr
+    parts = (np.asarray(q, np.int8), inst.in_i, inst.corr, inst.human_busy, inst.startable,
+             np.asarray(inst.state, np.int8), np.where(used, inst.dh, 0), np.where(used, inst.dr, 0),
+             np.asarray([inst.busy_end], np.int64))
+    return b"".join(np.ascontiguousarray(x).tobytes() for x in parts)
+
+
 def cache_key(d: Decision, scale: int) -> bytes:
     """Canonical bytes of everything a plan depends on."""
     ints = [
@@ -510,6 +526,11 @@ class Planner:
         self.cache: dict[bytes, Plan] = {}
         self.cache_hits = 0
         self.solves = 0
+        # Schedules by ``schedule_key``: a schedule does not depend on the beliefs that chose
+        # its allocation. Always on (a schedule is a function of its key, so no plan changes).
+        self.schedules: dict[bytes, Optional[Schedule]] = {}
+        self.schedule_memo = bool(getattr(solver_cfg, "schedule_memo", True))
+        self.schedule_hits = 0
 
     def plan(self, d: Decision) -> Plan:
         """The plan for one decision (from the cache when the same instance was seen)."""
@@ -539,11 +560,26 @@ class Planner:
             self.solves += 1
             if q is None:
                 return _fallback_plan(inst, retries)
-            sch = _schedule(inst, q, self.params)
-            self.solves += 1
+            sch = self._schedule(inst, q)
             if sch is not None:
                 return plan_from_schedule(inst, sch, alloc_status, retries, self.scale)
             if retries >= self.max_retries:
                 return _fallback_plan(inst, retries)
             forbidden.append(q)
             retries += 1
+
+    def _schedule(self, inst: Instance, q: np.ndarray) -> Optional[Schedule]:
+        if not self.schedule_memo:
+            self.solves += 1
+            return _schedule(inst, q, self.params)
+        key = schedule_key(inst, q)
+        if key in self.schedules:
+            self.schedule_hits += 1
+            return self.schedules[key]
+        sch = _schedule(inst, q, self.params)
+        self.solves += 1
+        if len(self.schedules) >= SCHEDULE_MEMO_MAX:
+            for k in list(self.schedules)[: SCHEDULE_MEMO_MAX // 2]:  # the oldest half
+                del self.schedules[k]
+        self.schedules[key] = sch
+        return sch

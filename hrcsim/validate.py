@@ -11,6 +11,7 @@ import math
 
 from hrcsim import scenario as scenario_mod
 from hrcsim import task
+from hrcsim.dynamics import kinematics
 
 PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
 DYNAMICS = ("event", "mjx")
@@ -133,6 +134,11 @@ def check(cfg) -> None:
         e.append(f"dynamics.robot_speed_mps={dy.robot_speed_mps!r}: allowed: 0 < value <= {MAX_ROBOT_SPEED_MPS}")
     _positive(e, "dynamics.red_light_zone_m", dy.red_light_zone_m)
     _int_at_least(e, "dynamics.steps_per_iteration", dy.steps_per_iteration, 1)
+    kin = getattr(dy, "kinematics", "room")
+    if kin not in kinematics.MODES:
+        e.append(f"dynamics.kinematics={kin!r}: allowed: {list(kinematics.MODES)}")
+    elif kin != "room" and dy.name == "mjx":
+        e.append(f"dynamics.kinematics={kin!r}: allowed with dynamics=mjx: ['room'] (the MJX room steps its agents)")
 
     _positive(e, "episode.timeout_s", cfg.episode.timeout_s)
     _int_at_least(e, "episode.max_decisions", cfg.episode.max_decisions, 1)

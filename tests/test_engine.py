@@ -117,8 +117,60 @@ def test_timeline_respects_the_rules():
             assert (phys.t_start.to_numpy()[1:] >= phys.t_end.to_numpy()[:-1] - 1e-4).all()
         robot = a[(a.agent == 1) & a.sa_start.notna()]
         human_sa = a[(a.agent == 0) & a.act.isin(placing)].t_end.to_numpy()
-        for s0, s1 in zip(robot.sa_start, robot.sa_end):
+        # Both of a robot action's stays in its zone (room kinematics: driving off / arriving too).
+        assert robot.pass_start.notna().all()
+        for s0, s1 in [*zip(robot.sa_start, robot.sa_end), *zip(robot.pass_start, robot.pass_end)]:
             assert not ((human_sa > s0 + 1e-4) & (human_sa < s1 - 1e-4)).any()
         # every spot ends with exactly one correct block
         final = a[(a.act.isin([task.H_DO, task.H_DO_ASSIGNED, task.R_DO, task.R_DO_ASSIGNED]))]
         assert set(final.spot) == set(range(task.N_SPOTS))
+
+
+def _walk_durations(r, act):
+    """Shortest logged duration of the human's ``act`` per block color (the ones that did not wait)."""
+    a = r.actions
+    h = a[(a.agent == 0) & (a.act == act)]
+    return (h.t_end - h.t_start).groupby(h.color).min()
+
+
+@pytest.mark.parametrize("kin", ["nominal", "room"])
+def test_event_kinematics_walk_times(kin):
+    """nominal: SPEC §2's (round trip + d_handle) / v exactly; room: plus the servo transient of two legs."""
+    from hrcsim import scenario as scenario_mod
+    from hrcsim.dynamics import kinematics, room as room_lib
+
+    cfg, r = _run(12, "human.p_follow=0.3", "human.p_error=0.4", "human.speed=0.9", f"dynamics.kinematics={kin}")
+    scen = scenario_mod.build(cfg.scenario, cfg.robot)
+    v = 0.9
+    lag = 2 * float(kinematics.leg_lag(v, float(room_lib.load().tau[room_lib.HUMAN]))) if kin == "room" else 0.0
+    got = _walk_durations(r, task.H_DO)
+    assert len(got) == task.N_COLORS
+    for c, d in got.items():
+        want = (scen.human_trip_m[int(c)] + scen.d_handle_m) / v + lag
+        assert d == pytest.approx(want, abs=1e-3), (c, d, want)
+
+
+def test_event_room_light_covers_the_robots_zone_passes():
+    """Room kinematics: the logged light is the SA dwell plus the zone crossings at the robot's speed."""
+    from hrcsim.dynamics import kinematics, room as room_lib
+
+    cfg, r = _run(12, "human.p_follow=0.3", "human.p_error=0.8", "dynamics.kinematics=room")
+    tau = float(room_lib.load().tau[room_lib.ROBOT])
+    zone, v = cfg.dynamics.red_light_zone_m, cfg.dynamics.robot_speed_mps
+    leave, approach = kinematics.zone_leave_s(zone, v, tau), kinematics.zone_approach_s(zone, v, tau)
+    a = r.actions
+    rb = a[(a.agent == 1) & a.sa_start.notna()]
+    ret = rb.act == task.R_RETURN
+    assert ret.any() and (~ret).any()
+    sa, ps = rb.sa_end - rb.sa_start, rb.pass_end - rb.pass_start
+    assert np.allclose(sa[~ret], cfg.robot.sa_dwell_s + approach, atol=1e-3)  # arriving, then placing
+    assert np.allclose(ps[~ret], leave, atol=1e-3)  # driving off at the start
+    assert np.allclose(rb.pass_start[~ret], rb.t_start[~ret], atol=1e-4)
+    assert np.allclose(sa[ret], cfg.robot.sa_dwell_s + leave, atol=1e-3)  # removing, then driving off
+    assert np.allclose(ps[ret], approach, atol=1e-3)  # arriving back at the end
+    assert np.allclose(rb.pass_end[ret], rb.t_end[ret], atol=1e-4)
+    # A human waiting at the light as a placement ends waits through the next action's drive-off too.
+    h = a[(a.agent == 0) & a.act.isin([task.H_DO, task.H_DO_ASSIGNED])]
+    drive_off_ends = rb.pass_end[~ret].to_numpy()
+    assert np.isin(np.round(h.t_end.to_numpy(), 3), np.round(drive_off_ends, 3)).any()
+    assert (r.episodes.human_red_wait_s > 0).any()

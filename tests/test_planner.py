@@ -572,3 +572,32 @@ def test_every_solver_config_key_reaches_the_cpsat_parameters():
     for k, v in P.SEARCH_PARAMS.items():
         assert getattr(s, k) == v
     assert P._solver(P.Planner(SolverConfig()).params).parameters.cp_model_presolve is False
+
+
+def test_schedule_memo_is_exact_and_shared_across_beliefs(scen):
+    """Decisions that differ only in the beliefs share a schedule when their allocation is the same,
+    and the memo's plans equal freshly solved ones."""
+    rng = np.random.default_rng(11)
+    ds = []
+    for _ in range(30):
+        d = random_decision(rng, scen)
+        ds += [d, dataclasses.replace(d, p_f=min(1.0, d.p_f + 1e-3)), dataclasses.replace(d, p_e=d.p_e * 0.5)]
+    memo = P.Planner(SolverConfig(cache=False))
+    fresh = P.Planner(SolverConfig(cache=False, schedule_memo=False))
+    for d in ds:
+        a, b = memo.plan(d), fresh.plan(d)
+        assert (a.action, a.spot, a.status, a.retries) == (b.action, b.spot, b.status, b.retries)
+        assert np.array_equal(a.assign, b.assign) and np.array_equal(a.reject, b.reject)
+        assert a.makespan == b.makespan or (math.isnan(a.makespan) and math.isnan(b.makespan))
+    assert memo.schedule_hits > 0 and fresh.schedule_hits == 0
+    assert memo.solves == fresh.solves - memo.schedule_hits
+
+
+def test_schedule_key_ignores_beliefs_but_not_the_human_remaining(scen):
+    d = random_decision(np.random.default_rng(3), scen, p_busy=1.0)
+    inst = P.prepare(d, SCALE)
+    q = P.allocate(d, SCALE)
+    other = P.prepare(dataclasses.replace(d, p_f=0.01, p_e=0.99), SCALE)
+    later = P.prepare(dataclasses.replace(d, human_remaining=d.human_remaining + 1.0), SCALE)
+    assert P.schedule_key(inst, q) == P.schedule_key(other, q)
+    assert P.schedule_key(inst, q) != P.schedule_key(later, q)

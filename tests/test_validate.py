@@ -69,12 +69,20 @@ def test_positive_numbers(which, value):
         ("robot", "durations", "fast", "nominal"),
         ("planner", "name", "random", "adaptive"),
         ("dynamics", "name", "warp", "event"),
+        ("dynamics", "kinematics", "exact", "room"),
     ],
 )
 def test_named_refusals(section, key, value, words):
     with pytest.raises(validate.ConfigError) as e:
         validate.check(_with(BASE, section, key, value))
     assert f"{section}.{key}=" in str(e.value) and words in str(e.value)
+
+
+def test_mjx_steps_room_kinematics_only():
+    cfg = _with(_with(BASE, "dynamics", "name", "mjx"), "dynamics", "kinematics", "nominal")
+    with pytest.raises(validate.ConfigError, match="dynamics.kinematics='nominal': allowed with dynamics=mjx"):
+        validate.check(cfg)
+    validate.check(_with(BASE, "dynamics", "kinematics", "nominal"))  # event may run either
 
 
 def test_run_size_and_stocks():

@@ -23,8 +23,12 @@ class Dynamics(Protocol):
     def human_duration(self, dyn: jax.Array, speed: jax.Array, act: jax.Array, color: jax.Array, key: jax.Array) -> jax.Array:
         """Seconds from the human's decision to the end of its action (placement or tablet)."""
 
-    def robot_timing(self, act: jax.Array, spot: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """(duration, start offset, end offset) of a robot action and of its red-light interval."""
+    def human_lag(self, dyn: jax.Array, act: jax.Array) -> jax.Array:
+        """Seconds a human action lasts beyond ``human_duration``, which the planner is not told."""
+
+    def robot_timing(self, act: jax.Array, spot: jax.Array, key: jax.Array) -> tuple[jax.Array, ...]:
+        """(duration, start, end of the red light around the manipulation at SA, start, end of
+        the other pass through the zone in the action; inf if none), offsets from the action's start."""
 
     def human_travel(self, act: jax.Array, color: jax.Array) -> jax.Array:
         """Metres the human walks for an action."""

@@ -1,10 +1,22 @@
-"""Event dynamics: nominal action times, jumping from one event to the next.
+"""Event dynamics: action times in closed form, jumping from one event to the next.
 
 Human physical actions last (round trip + handling distance) / speed; tablet
 actions last their configured times; robot actions last the scenario's
 executed robot times. With ``dynamics.duration_noise`` > 0 every duration is
 scaled by a random factor (mean 1, that relative sd, floored at
 ``MIN_NOISE_FACTOR``).
+
+``dynamics.kinematics`` says how the agents move between those times:
+
+* ``room`` (default): as the MJX room's servo-driven agents do, in closed
+  form (``kinematics``): each human walk adds the two legs' start-up and
+  approach transient to its time (the planner is still told the nominal
+  time), and the red light is on while the busy robot would be within
+  ``dynamics.red_light_zone_m`` of its SA stand point: driving off at the
+  start of an action, its SA dwell, and arriving back. This is what keeps the
+  event and mjx tables consistent (docs/model.md).
+* ``nominal``: the planner's nominal times exactly, the light on only during
+  the robot's SA dwell.
 """
 
 from __future__ import annotations
@@ -14,8 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from hrcsim import task
+from hrcsim.dynamics import kinematics
+from hrcsim.dynamics import room as room_lib
 
 MIN_NOISE_FACTOR = 0.1  # keeps a noisy duration positive
+LAG = task.N_COLORS  # column of ``episode_data`` with the walking transient of a round trip
 
 
 class EventDynamics:
@@ -33,6 +48,21 @@ class EventDynamics:
         self.reject_time = float(human_cfg.reject_time_s)
         self.sa_dwell = float(robot_cfg.sa_dwell_s)
         self.noise = float(dynamics_cfg.duration_noise)
+        self.kinematics = str(getattr(dynamics_cfg, "kinematics", "room"))
+        if self.kinematics not in kinematics.MODES:
+            raise ValueError(f"dynamics.kinematics={self.kinematics!r}: allowed: {list(kinematics.MODES)}")
+        # Seconds the busy robot is in its red-light zone when driving off / arriving (room kinematics).
+        self.zone_leave_s = self.zone_approach_s = 0.0
+        self.human_tau = self.human_cap_mps = 0.0
+        if self.kinematics == "room":
+            room = room_lib.load()
+            self.human_tau = float(room.tau[room_lib.HUMAN])
+            self.human_cap_mps = float(room.ctrl_max[room_lib.HUMAN])
+            tau_r = float(room.tau[room_lib.ROBOT])
+            v_r = min(float(dynamics_cfg.robot_speed_mps), float(room.ctrl_max[room_lib.ROBOT]))
+            zone = float(dynamics_cfg.red_light_zone_m)
+            self.zone_leave_s = kinematics.zone_leave_s(zone, v_r, tau_r)
+            self.zone_approach_s = kinematics.zone_approach_s(zone, v_r, tau_r)
 
     def _noisy(self, d, key):
         if self.noise == 0.0:
@@ -41,8 +71,14 @@ class EventDynamics:
         return d * jnp.maximum(f, MIN_NOISE_FACTOR)
 
     def episode_data(self, speed: np.ndarray) -> np.ndarray:
-        """(B, 4) seconds of the human's round trip per block color, at each human's speed."""
-        return np.asarray(self.human_trip)[None, :] / np.asarray(speed, np.float32)[:, None]
+        """(B, 5): seconds of the human's round trip per block color at its speed, then the
+        walking transient of one round trip (two legs; 0 under nominal kinematics)."""
+        v = np.asarray(speed, np.float32)
+        trips = np.asarray(self.human_trip)[None, :] / v[:, None]
+        lag = np.zeros_like(v)
+        if self.kinematics == "room":
+            lag = 2.0 * kinematics.leg_lag(np.minimum(v, self.human_cap_mps), self.human_tau).astype(np.float32)
+        return np.concatenate([trips, lag[:, None]], axis=1)
 
     def human_duration(self, dyn, speed, act, color, key):
         c = jnp.maximum(color, 0)
@@ -54,15 +90,28 @@ class EventDynamics:
         )
         return self._noisy(d, key)
 
+    def human_lag(self, dyn, act):
+        """Seconds a human action lasts beyond ``human_duration`` (the walking transient)."""
+        walks = (act == task.H_DO) | (act == task.H_DO_ASSIGNED) | (act == task.H_RETURN)
+        return jnp.where(walks, dyn[LAG], 0.0)
+
     def robot_timing(self, act, spot, key):
         s = jnp.maximum(spot, 0)
         d = jnp.where(act == task.R_RETURN, self.robot_return[s], self.robot_exec[self.colors[s]])
         d = self._noisy(d, key)
         dwell = jnp.minimum(self.sa_dwell, d)
-        # Placing: at the shared area at the end; returning: at the start.
-        sa_start = jnp.where(act == task.R_RETURN, 0.0, d - dwell)
-        sa_end = jnp.where(act == task.R_RETURN, dwell, d)
-        return d, sa_start, sa_end
+        ret = act == task.R_RETURN
+        # The manipulation at SA: placing at the end, returning at the start; the light is on
+        # from entering the zone to the end of a placement, from the start to leaving it for a return.
+        sa_start = jnp.where(ret, 0.0, jnp.maximum(d - dwell - self.zone_approach_s, 0.0))
+        sa_end = jnp.where(ret, jnp.minimum(dwell + self.zone_leave_s, d), d)
+        # The other pass through the zone: driving off (placing), arriving back (returning).
+        if self.kinematics == "room":
+            pass_start = jnp.where(ret, jnp.maximum(d - self.zone_approach_s, sa_end), 0.0)
+            pass_end = jnp.where(ret, d, jnp.minimum(self.zone_leave_s, sa_start))
+        else:
+            pass_start = pass_end = jnp.float32(jnp.inf)
+        return d, sa_start, sa_end, pass_start, pass_end
 
     def human_travel(self, act, color):
         physical = (act == task.H_DO) | (act == task.H_DO_ASSIGNED) | (act == task.H_RETURN)

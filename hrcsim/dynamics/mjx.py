@@ -109,7 +109,7 @@ class MjxDynamics(EventDynamics):
         the engine lets the dwell at SA of a placement end at the nominal end
         of the action, so placements keep their times exactly.
         """
-        d, _, _ = super().robot_timing(act, spot, key)
+        d = super().robot_timing(act, spot, key)[0]
         s = jnp.maximum(spot, 0)
         ret = act == task.R_RETURN
         place = jnp.where(ret, ROBOT_PLACE_INDEX["conveyor"], self.robot_place[self.colors[s]])

@@ -31,10 +31,11 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from hrcsim.dynamics import kinematics
 from hrcsim.dynamics import room as room_lib
 
-KP_TAU = 0.5  # kp * tau: damping ratio 1 / (2 sqrt(kp tau)) = 1/sqrt(2) around the first-order servo
-ARRIVE_TOL_M = 0.05  # "at the stand point": within 5 cm (a stand mark is 16 cm across)
+KP_TAU = kinematics.KP_TAU  # the controller's constants live with their closed-form consequences
+ARRIVE_TOL_M = kinematics.ARRIVE_TOL_M
 SWITCH_TOL_M = 0.3  # pass an intermediate waypoint within 30 cm (under half a step length)
 MAX_TRIP_S = 600.0  # step cap per leg: 10 min, far above any trip in the room (~40 s)
 RED_LIGHT_ZONE_M = 1.0  # choice: the light is on while the robot is within 1 m of its SA stand point
