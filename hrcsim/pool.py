@@ -17,6 +17,7 @@ so the episode records do not depend on what ran before in the process.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -34,6 +35,7 @@ CHUNKS_PER_PROCESS = 4  # several chunks per worker balance uneven solve times
 MAX_POOL_RESTARTS = 3  # then the remaining decisions are solved in the main process
 SHARED_MAX_PLANS = 400_000  # per store, about 250 bytes a plan; when full, the oldest half goes
 _SHARED: dict[tuple, dict[bytes, planner_mod.Plan]] = {}
+_EXECUTORS: dict[tuple, ProcessPoolExecutor] = {}  # worker pools of this process, by size and settings
 
 
 def plan_settings(solver_cfg) -> tuple:
@@ -52,6 +54,46 @@ def shared_plans(solver_cfg) -> dict[bytes, planner_mod.Plan]:
 
 def clear_shared_plans() -> None:
     _SHARED.clear()
+
+
+def _executor_key(n_procs: int, solver_cfg) -> tuple:
+    return (n_procs, plan_settings(solver_cfg), getattr(solver_cfg, "schedule_memo", True))
+
+
+def shared_executor(n_procs: int, solver_cfg) -> ProcessPoolExecutor:
+    """This process's worker pool of ``n_procs`` for these solver settings, started on first use.
+
+    The cells of a sweep run one after another in one process; they share the
+    workers (about 1 s of spawning and imports saved per cell, and the
+    workers' schedule memos carry over; no plan depends on either).
+    """
+    key = _executor_key(n_procs, solver_cfg)
+    ex = _EXECUTORS.get(key)
+    if ex is None:
+        ex = _EXECUTORS[key] = ProcessPoolExecutor(
+            max_workers=n_procs,
+            mp_context=get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(_no_cache(solver_cfg),),
+        )
+    return ex
+
+
+def drop_executor(n_procs: int, solver_cfg) -> None:
+    """Forget (and stop) a worker pool, e.g. one that broke: the next use starts a fresh one."""
+    ex = _EXECUTORS.pop(_executor_key(n_procs, solver_cfg), None)
+    if ex is not None:
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
+def shutdown_executors() -> None:
+    """Stop every worker pool of this process (at exit; tests call it too)."""
+    while _EXECUTORS:
+        _, ex = _EXECUTORS.popitem()
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+atexit.register(shutdown_executors)
 
 
 def usable_cores() -> int:
@@ -203,7 +245,7 @@ class DecisionPool:
             except BrokenProcessPool:
                 # A worker died: start a fresh pool and re-solve the chunks not yet back.
                 self.worker_restarts += 1
-                self._executor.shutdown(wait=False, cancel_futures=True)
+                drop_executor(self.n_procs, self.solver_cfg)
                 self._executor = None
                 continue
             break
@@ -214,18 +256,12 @@ class DecisionPool:
 
     def _pool(self):
         if self._executor is None:
-            self._executor = ProcessPoolExecutor(
-                max_workers=self.n_procs,
-                mp_context=get_context("spawn"),
-                initializer=_worker_init,
-                initargs=(_no_cache(self.solver_cfg),),
-            )
+            self._executor = shared_executor(self.n_procs, self.solver_cfg)
         return self._executor
 
     def close(self):
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
-            self._executor = None
+        """Let go of the worker pool; it stays up for the next pool of the process (``shutdown_executors``)."""
+        self._executor = None
 
 
 def _no_cache(solver_cfg):

@@ -12,6 +12,7 @@ does not grow with the number of episodes (``results.ParquetStream``).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -87,12 +88,40 @@ def enable_compile_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", COMPILE_CACHE_MIN_S)
 
 
+# Human keys that reach the engine only as per-episode data (population.params), not as constants.
+PER_EPISODE_HUMAN_KEYS = ("p_follow", "p_error", "speed", "drift")
+ENGINES_KEPT = 4  # engines (with their compiled round functions) kept per process
+_ENGINES: dict[str, tuple] = {}
+
+
+def engine_key(cfg) -> str:
+    """Canonical text of everything an engine is built from: the cells of a sweep share it."""
+    from omegaconf import OmegaConf
+
+    def plain(x):
+        return OmegaConf.to_container(x if OmegaConf.is_config(x) else OmegaConf.structured(x), resolve=True)
+
+    human = {k: v for k, v in plain(cfg.human).items() if k not in PER_EPISODE_HUMAN_KEYS}
+    parts = {k: plain(getattr(cfg, k)) for k in ("scenario", "robot", "estimator", "episode", "dynamics")}
+    return json.dumps({**parts, "human": human}, sort_keys=True, default=str)
+
+
 def build(cfg):
-    """Scenario, engine and planning pool of a config."""
+    """Scenario, engine and planning pool of a config.
+
+    Engines are kept per process by ``engine_key``, so the cells of a sweep
+    (one process, Hydra's basic launcher) compile the round functions once
+    instead of once per cell; an engine holds no run state.
+    """
     enable_compile_cache()
-    scen = scenario.build(cfg.scenario, cfg.robot)
-    dyn = dynamics.make(cfg.dynamics, scen, cfg.human, cfg.robot)
-    eng = engine.Engine(scen, cfg.human, cfg.estimator, cfg.episode, dyn)
+    key = engine_key(cfg)
+    if key not in _ENGINES:
+        scen = scenario.build(cfg.scenario, cfg.robot)
+        dyn = dynamics.make(cfg.dynamics, scen, cfg.human, cfg.robot)
+        if len(_ENGINES) >= ENGINES_KEPT:
+            _ENGINES.pop(next(iter(_ENGINES)))
+        _ENGINES[key] = (scen, engine.Engine(scen, cfg.human, cfg.estimator, cfg.episode, dyn))
+    scen, eng = _ENGINES[key]
     pool = DecisionPool(cfg.solver, cfg.planner, scen)
     return scen, eng, pool
 

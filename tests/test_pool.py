@@ -97,3 +97,23 @@ def test_a_full_plan_store_drops_its_older_half(monkeypatch):
     again, hit = p.plan(ds[:6])  # some were dropped: solved again, same plans, still repeats of this run
     assert hit.all() and _same(plans, again)
     pool.clear_shared_plans()
+
+
+def test_pools_of_a_process_share_their_worker_processes():
+    """A sweep's cells reuse one set of workers; a broken pool is replaced, not reused."""
+    pool.shutdown_executors()
+    pool.clear_shared_plans()
+    cfg, p1, ds = _decisions(16, seed=3)
+    p1.plan(ds)
+    ex = p1._executor
+    pids = set(ex._processes)
+    p1.close()
+    assert pool.shared_executor(p1.n_procs, cfg.solver) is ex and len(pids) == p1.n_procs
+    pool.clear_shared_plans()
+    _, p2, ds2 = _decisions(16, seed=4)
+    p2.plan(ds2)
+    assert p2._executor is ex and set(ex._processes) == pids  # no new spawn
+    p2.close()
+    pool.drop_executor(p2.n_procs, cfg.solver)
+    assert pool.shared_executor(p2.n_procs, cfg.solver) is not ex
+    pool.shutdown_executors()
