@@ -50,6 +50,7 @@ E2E_VARIANTS = {  # name -> (Hydra overrides, CpModel aliases off in this proces
     # (hrcsim.planner builds its models without the aliases since 548f28a: the last
     # variant of the earlier runs, "processes=1, no CpModel aliases", is the planner now)
     "processes=1; planner.py at 28a7e48": (["solver.processes=1"], False),
+    "schedule memo off": (["solver.schedule_memo=false"], False),
 }
 BASE_REV = "28a7e48"  # the planner before this round's speed-ups
 

@@ -135,3 +135,16 @@ def test_xcheck_refuses_runs_of_different_cells():
     a, b = _runs(0.0)
     with pytest.raises(SystemExit, match="different cells"):
         xcheck.compare(a, b[b.p_follow == 0.3], metrics=("m",))
+
+
+def test_cell_ab_runs_and_the_schedule_memo_changes_no_record(tmp_path):
+    from benchmarks import cell_ab
+
+    out = cell_ab.main(["--cell", "0.6,0.8,adaptive", "--n", "4", "--repeats", "2", "--set", "dynamics=event",
+                        "--set", "solver.processes=1", "--variant", "", "--variant", "solver.schedule_memo=false",
+                        "--out", str(tmp_path / "ab.json")])
+    v = out["variants"]
+    assert set(v) == {"as configured", "solver.schedule_memo=false"}
+    assert v["solver.schedule_memo=false"]["same_records_as_ref"]
+    assert all(len(x["runs"]) == 2 and x["planning_s"] > 0 for x in v.values())
+    assert json.loads((tmp_path / "ab.json").read_text())["n"] == 4
