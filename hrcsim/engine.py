@@ -269,7 +269,7 @@ class Engine:
         return jnp.where(s.r_phase == R_BUSY, s.r_spot, -1)
 
     def _human_busy_spot(self, s):
-        physical = (s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED) | (s.h_act == task.H_RETURN)
+        physical = task.human_walks(s.h_act)
         return jnp.where(physical, s.h_spot, -1)
 
     def _available(self, s):
@@ -362,7 +362,7 @@ class Engine:
     def _human_starts(self, ep, s, act, color, dur, key):
         """Phase, leg and dwells of a human action that starts now (mjx)."""
         d = self.dyn
-        walks = (act == task.H_DO) | (act == task.H_DO_ASSIGNED) | (act == task.H_RETURN)
+        walks = task.human_walks(act)
         tablet = (act == task.H_ASSIGN) | (act == task.H_REJECT)
         return dict(
             h_ph=jnp.select([walks, tablet], [HP_OUT, HP_TABLET], PH_NONE).astype(jnp.int32),
@@ -392,7 +392,7 @@ class Engine:
 
         idx = jnp.arange(task.N_SPOTS)
         # Human event: an action at the shared area waits while the robot is there (red light).
-        h_phys = (s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED) | (s.h_act == task.H_RETURN)
+        h_phys = task.human_walks(s.h_act)
         if self.physical:
             red = in_sa = jnp.bool_(False)  # the human waited at SA in the stepped phases (_physics)
         else:

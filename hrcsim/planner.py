@@ -527,7 +527,7 @@ class Planner:
         self.cache_hits = 0
         self.solves = 0
         # Schedules by ``schedule_key``: a schedule does not depend on the beliefs that chose
-        # its allocation. Always on (a schedule is a function of its key, so no plan changes).
+        # its allocation (``solver.schedule_memo``; a schedule is a function of its key, so no plan changes).
         self.schedules: dict[bytes, Optional[Schedule]] = {}
         self.schedule_memo = bool(getattr(solver_cfg, "schedule_memo", True))
         self.schedule_hits = 0
@@ -569,15 +569,14 @@ class Planner:
             retries += 1
 
     def _schedule(self, inst: Instance, q: np.ndarray) -> Optional[Schedule]:
-        if not self.schedule_memo:
-            self.solves += 1
-            return _schedule(inst, q, self.params)
-        key = schedule_key(inst, q)
+        key = schedule_key(inst, q) if self.schedule_memo else None
         if key in self.schedules:
             self.schedule_hits += 1
             return self.schedules[key]
         sch = _schedule(inst, q, self.params)
         self.solves += 1
+        if key is None:
+            return sch
         if len(self.schedules) >= SCHEDULE_MEMO_MAX:
             for k in list(self.schedules)[: SCHEDULE_MEMO_MAX // 2]:  # the oldest half
                 del self.schedules[k]

@@ -69,6 +69,11 @@ STUCK = 3
 STATUS_NAMES = ("running", "done", "timeout", "stuck")
 
 
+def human_walks(act):
+    """Whether human action codes ``act`` (numpy or JAX) walk to a table and back: H1, H4, H3."""
+    return (act == H_DO) | (act == H_DO_ASSIGNED) | (act == H_RETURN)
+
+
 def predecessor() -> np.ndarray:
     """Index of each spot's predecessor in its chain, -1 for the first spot."""
     idx = np.arange(N_SPOTS)

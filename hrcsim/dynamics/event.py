@@ -37,7 +37,8 @@ class EventDynamics:
     name = "event"
     physical = False  # the engine jumps from event to event (no stepped agents)
 
-    def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg):
+    def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg, room=None):
+        """``room``: the compiled room (``room.load()``), loaded here for room kinematics if not given."""
         self.human_trip = jnp.asarray(scenario.human_trip_m, jnp.float32)
         self.robot_trip = jnp.asarray(scenario.robot_trip_m, jnp.float32)
         self.d_handle = float(scenario.d_handle_m)
@@ -55,7 +56,7 @@ class EventDynamics:
         self.zone_leave_s = self.zone_approach_s = 0.0
         self.human_tau = self.human_cap_mps = 0.0
         if self.kinematics == "room":
-            room = room_lib.load()
+            room = room_lib.load() if room is None else room
             self.human_tau = float(room.tau[room_lib.HUMAN])
             self.human_cap_mps = float(room.ctrl_max[room_lib.HUMAN])
             tau_r = float(room.tau[room_lib.ROBOT])
@@ -92,7 +93,7 @@ class EventDynamics:
 
     def human_lag(self, dyn, act):
         """Seconds a human action lasts beyond ``human_duration`` (the walking transient)."""
-        walks = (act == task.H_DO) | (act == task.H_DO_ASSIGNED) | (act == task.H_RETURN)
+        walks = task.human_walks(act)
         return jnp.where(walks, dyn[LAG], 0.0)
 
     def robot_timing(self, act, spot, key):
@@ -114,7 +115,7 @@ class EventDynamics:
         return d, sa_start, sa_end, pass_start, pass_end
 
     def human_travel(self, act, color):
-        physical = (act == task.H_DO) | (act == task.H_DO_ASSIGNED) | (act == task.H_RETURN)
+        physical = task.human_walks(act)
         return jnp.where(physical, self.human_trip[jnp.maximum(color, 0)], 0.0)
 
     def robot_travel(self, act, spot):

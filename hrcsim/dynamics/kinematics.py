@@ -49,8 +49,8 @@ def _approach(kp_tau: float) -> tuple[np.ndarray, np.ndarray]:
     if rho(s_end) <= 0.0:
         s_end = optimize.brentq(rho, 0.0, s_end)
     s = np.linspace(0.0, s_end, APPROACH_GRID)
-    r = np.array([rho(x) for x in s])
-    return s, np.minimum.accumulate(r)  # monotone for np.interp (it is, up to rounding, before its zero)
+    r = linalg.expm(a[None] * s[:, None, None]) @ x0
+    return s, np.minimum.accumulate(r[:, 0])  # monotone for np.interp (it is, up to rounding, before its zero)
 
 
 def _approach_s(rho_end, kp_tau: float) -> np.ndarray:

@@ -37,13 +37,13 @@ class MjxDynamics(EventDynamics):
     physical = True  # the engine steps the agents (the event backend is not physical)
 
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg):
-        super().__init__(scenario, human_cfg, robot_cfg, dynamics_cfg)
+        room = room_lib.load()
+        super().__init__(scenario, human_cfg, robot_cfg, dynamics_cfg, room=room)
         self.period = float(dynamics_cfg.control_period_s)
         self.robot_speed = float(dynamics_cfg.robot_speed_mps)
         self.zone = float(dynamics_cfg.red_light_zone_m)
         # Physics operations per burst of the engine's loop (speed only: results do not depend on it).
         self.steps_per_iteration = int(dynamics_cfg.steps_per_iteration)
-        room = room_lib.load()
         # The model step is the control period: one control per mjx.step.
         room.sim_model.opt.timestep = self.period
         room.model.opt.timestep = self.period
