@@ -233,13 +233,15 @@ class DecisionPool:
         chunks = [c for c in np.array_split(np.arange(len(ds)), self.n_procs * CHUNKS_PER_PROCESS) if len(c)]
         done: dict[int, list] = {}
         for _ in range(MAX_POOL_RESTARTS + 1):
-            ex = self._pool()
-            futs = {
-                k: ex.submit(_worker_solve, [ds[i] for i in c], self.crash_marker)
-                for k, c in enumerate(chunks)
-                if k not in done
-            }
             try:
+                # Submitting is inside the guard too: a worker can die while later chunks are
+                # still being submitted, and a shared pool may have broken in an earlier use.
+                ex = self._pool()
+                futs = {
+                    k: ex.submit(_worker_solve, [ds[i] for i in c], self.crash_marker)
+                    for k, c in enumerate(chunks)
+                    if k not in done
+                }
                 for k, f in futs.items():
                     done[k] = f.result()
             except BrokenProcessPool:

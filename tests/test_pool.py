@@ -64,6 +64,29 @@ def test_a_dead_worker_is_replaced_and_its_decisions_resolved(tmp_path):
     assert len(plans) == len(ds) and _same(plans, local)
 
 
+def test_a_shared_pool_broken_in_an_earlier_use_is_replaced(tmp_path):
+    """A pool broken before this round refuses even the submit; the round must still finish."""
+    import concurrent.futures.process as cfp
+
+    pool.clear_shared_plans()
+    cfg, p, ds = _decisions(8, seed=3)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    ex = pool.shared_executor(p.n_procs, p.solver_cfg)
+    fut = ex.submit(pool._worker_solve, ds[:1], str(tmp_path / "crash-before"))
+    try:
+        fut.result()
+    except cfp.BrokenProcessPool:
+        pass
+    assert ex._broken  # the shared pool is really broken before the round starts
+    try:
+        plans, _ = p.plan(ds)
+    finally:
+        p.close()
+    assert p.worker_restarts >= 1
+    assert _same(plans, local)
+    assert pool.shared_executor(p.n_procs, p.solver_cfg) is not ex  # the broken one was dropped
+
+
 def test_pools_of_a_process_share_plans_but_count_hits_per_run():
     pool.clear_shared_plans()
     cfg, p, ds = _decisions(12, seed=2)
