@@ -118,9 +118,11 @@ def instrumented(record: bool = False):
     """Within the block, ``hrcsim.simulate`` builds BenchPools; yields the list of pools built."""
     from hrcsim import simulate
 
-    # Each measured run starts from an empty plan store, as in a fresh process
-    # (pools share plans across the runs of a process: hrcsim.pool.shared_plans).
+    # Each measured run starts as in a fresh process: an empty plan store and fresh
+    # workers (pools share plans and workers, with their schedule memos, across the runs
+    # of a process: hrcsim.pool.shared_plans, shared_executor). Spawning is then in the run.
     pool_mod.clear_shared_plans()
+    pool_mod.shutdown_executors()
     built: list[BenchPool] = []
 
     class _Pool(BenchPool):

@@ -41,6 +41,7 @@ def run_once(cfg, cells, per_cell) -> dict:
     out = {k: float(getattr(t, k)) for k in SPLIT}
     out.update(wall_s=float(t.total_s), rounds=int(t.rounds), decisions=int(t.decisions), n_episodes=len(df),
                physics_steps_per_episode=float(df.n_physics_steps.mean()),
+               solved=int(r.pool["solved"]), cache_hits=int(r.pool["cache_hits"]),
                statuses={str(k): int(v) for k, v in df.status.value_counts().items()},
                means={c: float(df[c].mean()) for c in ("makespan", "n_human_errors", "n_assigned_to_human",
                                                        "human_red_wait_s", "human_idle_s", "min_clearance_m")})
