@@ -9,8 +9,9 @@ through ``hrcsim.simulate`` with ``batch_size=N`` (one batch), event first,
 then mjx, so that both see the same machine load. Reported per run: wall
 time, episodes/s (with and without compile), the split of the wall time into
 stepping (jitted advance and write-back), planning (host CP-SAT), compile (first
-call of each jitted function, which includes that call's own run) and rest
-(transfers, records, pool start), and for mjx the physics steps per episode.
+call of each jitted function, which includes that call's own run; repeats reuse
+the engine, so only the first compiles and its compile time is the one reported)
+and rest (transfers, records, pool start), and for mjx the physics steps per episode.
 Timings of other devices: run the same command there (``--sizes 1024,4096,16384``).
 """
 
@@ -59,6 +60,8 @@ def measure(cfg, kind: str, n: int, repeats: int) -> dict:
            "rounds": int(med("rounds")), "decisions": int(med("decisions")),
            "physics_steps_per_episode": med("physics_steps_per_episode"), "per_repeat": runs}
     res.update({k: med(k) for k in SPLIT})
+    # Repeats reuse the engine: only the first compiles, so report its compile time.
+    res["compile_s"] = runs[0]["compile_s"]
     return res
 
 

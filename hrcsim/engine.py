@@ -188,6 +188,9 @@ class Engine:
             human_far=jnp.asarray(scenario.human_far),
             colors=self.colors,
         )
+        # (round function, batch, devices) already run once: a run's timing counts only the
+        # first call of each as compilation, also when a sweep's later cells reuse the engine.
+        self.first_calls: set[tuple] = set()
         self.physical = bool(getattr(dynamics, "physical", False))
         # Event with room kinematics: ties between a human at the light and the robot go to the robot.
         self.light_tie_to_robot = not self.physical and getattr(dynamics, "kinematics", "nominal") == "room"

@@ -33,7 +33,7 @@ class Timing:
     stepping_s: float = 0.0  # jitted advance + write-back
     planning_s: float = 0.0  # host planning (CP-SAT, cache)
     transfer_s: float = 0.0  # device -> host views and final states
-    compile_s: float = 0.0  # first round of each jitted function
+    compile_s: float = 0.0  # first call of each jitted function at this batch shape in this process
     total_s: float = 0.0
     rounds: int = 0
     decisions: int = 0
@@ -279,7 +279,8 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
     frames, trajs, acts = [], [], []
     sinks = {} if stream is None else {k: results.ParquetStream(Path(stream) / f"{k}.parquet") for k in STREAMED}
     sharding = {"devices": rounds.n_devices, "batch": batch, "batches": n_batches, "padded": n_batches * batch - total}
-    compiled = set()
+    compiled = eng.first_calls
+    shape = (batch, rounds.n_devices)
     try:
         for b in range(n_batches):
             start = b * batch
@@ -291,13 +292,13 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             hits = np.zeros(batch, np.int64)
             fallbacks = np.zeros(batch, np.int64)
             state, dt = _timed(rounds.init, ep)
-            timing.compile_s += dt
+            _account(timing, compiled, ("init", *shape), dt, "stepping_s")
             for _ in range(int(cfg.episode.max_events)):
                 state, dt = _timed(rounds.advance, ep, state)
-                _account(timing, compiled, "advance", dt, "stepping_s")
+                _account(timing, compiled, ("advance", *shape), dt, "stepping_s")
                 t0 = time.perf_counter()
                 view = jax.device_get(rounds.view(ep, state))
-                _account(timing, compiled, "view", time.perf_counter() - t0, "transfer_s")
+                _account(timing, compiled, ("view", *shape), time.perf_counter() - t0, "transfer_s")
                 pend = np.nonzero(view.pending)[0]
                 if len(pend) == 0:
                     break
@@ -314,7 +315,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
                 arrays = engine.stack_plans(plans, pend, batch, p_f, p_e)
                 arrays = rounds.put_plans(arrays)
                 state, dt = _timed(rounds.apply, ep, state, *arrays)
-                _account(timing, compiled, "apply", dt, "stepping_s")
+                _account(timing, compiled, ("apply", *shape), dt, "stepping_s")
             if b == 0:
                 sharding.update(layout(state))
             t0 = time.perf_counter()
@@ -380,7 +381,7 @@ def _commit(sinks: dict) -> dict:
 
 
 def _account(timing, compiled, name, dt, field_name):
-    """The first call of each jitted function counts as compilation."""
+    """The first call of each jitted function at each batch shape counts as compilation (it includes that call's run)."""
     if name not in compiled:
         compiled.add(name)
         timing.compile_s += dt

@@ -32,3 +32,15 @@ def test_a_reused_engine_gives_the_records_of_a_fresh_one():
     again = simulate.simulate(cfg, [cell], 6).episodes
     cols = [c for c in fresh.columns if c != "cache_hits"]
     assert fresh[cols].equals(again[cols])
+
+
+def test_only_the_first_run_of_an_engine_at_a_batch_shape_reports_compilation():
+    cfg = _cfg("human.p_follow=0.6", "human.p_error=0.4", "batch_size=3")
+    cell = population.cell_from_config(cfg.human, cfg.planner)
+    simulate._ENGINES.clear()
+    first = simulate.simulate(cfg, [cell], 6).timing  # two batches of 3: the second is not compilation
+    again = simulate.simulate(cfg, [cell], 6).timing  # the same engine and shape, already compiled
+    assert first.compile_s > 0 and first.stepping_s > 0
+    assert again.compile_s == 0.0 and again.stepping_s > 0
+    other = simulate.simulate(_cfg("batch_size=2"), [cell], 2).timing  # a new batch shape compiles anew
+    assert other.compile_s > 0
