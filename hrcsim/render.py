@@ -458,12 +458,12 @@ class Replay:
             d = _HostData(qpos, ctrl)
             out_k = []
             for a in range(2):
-                d, k = mjx_trip._control(d, wps[a], ns[a], tails[a], ks[a], caps[a], params[a])
+                d, k = mjx_trip.control(d, wps[a], ns[a], tails[a], ks[a], caps[a], params[a])
                 out_k.append(k)
             return d.ctrl, jnp.stack(out_k)
 
         self._control = jax.jit(control)
-        self._tail = jax.jit(jax.vmap(mjx_trip._tail_lengths))
+        self._tail = jax.jit(jax.vmap(mjx_trip.tail_lengths))
         self.legs = {}
         for a in (room_lib.HUMAN, room_lib.ROBOT):
             for place in room_lib.PLACES[a]:

@@ -79,7 +79,7 @@ class MjxDynamics(EventDynamics):
         legs, n_legs = np.asarray(self.sim.legs), np.asarray(self.sim.n_legs)
         tails = np.zeros(legs.shape[:-1], np.float32)
         for idx in np.ndindex(*legs.shape[:3]):
-            tails[idx] = np.asarray(mjx_trip._tail_lengths(jnp.asarray(legs[idx]), jnp.int32(n_legs[idx])))
+            tails[idx] = np.asarray(mjx_trip.tail_lengths(jnp.asarray(legs[idx]), jnp.int32(n_legs[idx])))
         self.legs, self.n_legs, self.tails = self.sim.legs, self.sim.n_legs, jnp.asarray(tails)
 
     # ------------------------------------------------------------ time grid
@@ -149,7 +149,7 @@ class MjxDynamics(EventDynamics):
             wp = self.legs[a, place[a], leg[a]]
             n = self.n_legs[a, place[a], leg[a]]
             tail = self.tails[a, place[a], leg[a]]
-            moved, ka = mjx_trip._control(data, wp, n, tail, k[a], cap[a], self.params[a])
+            moved, ka = mjx_trip.control(data, wp, n, tail, k[a], cap[a], self.params[a])
             ctrl = jnp.where(walk[a], moved.ctrl, data.ctrl)
             data = data.replace(ctrl=ctrl)
             wps.append((wp, n))

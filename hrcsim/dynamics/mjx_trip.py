@@ -91,7 +91,7 @@ def agent_speed(data: mjx.Data, params: TripParams) -> jax.Array:
     return jnp.linalg.norm(data.qvel[params.qvel_adr])
 
 
-def _tail_lengths(waypoints: jax.Array, n_waypoints: jax.Array) -> jax.Array:
+def tail_lengths(waypoints: jax.Array, n_waypoints: jax.Array) -> jax.Array:
     """(W,) path length from waypoint k to the last valid waypoint."""
     seg = jnp.linalg.norm(waypoints[1:] - waypoints[:-1], axis=-1)
     valid = jnp.arange(seg.shape[0]) < n_waypoints - 1
@@ -108,7 +108,7 @@ def _arrived(data, waypoints, n_waypoints, k, params):
     return (k == n_waypoints - 1) & (_to_last(data, waypoints, n_waypoints, params) < params.arrive_tol)
 
 
-def _control(data, waypoints, n_waypoints, tail, k, speed_cap, params):
+def control(data, waypoints, n_waypoints, tail, k, speed_cap, params):
     """Advance the waypoint index if due and write the agent's velocity command."""
     p = agent_pos(data, params)
     near = jnp.linalg.norm(waypoints[k] - p) < params.switch_tol
@@ -123,7 +123,7 @@ def _control(data, waypoints, n_waypoints, tail, k, speed_cap, params):
 def _step(mx, carry, waypoints, n_waypoints, tail, speed_cap, params):
     data, k = carry
     p0 = agent_pos(data, params)
-    data, k = _control(data, waypoints, n_waypoints, tail, k, speed_cap, params)
+    data, k = control(data, waypoints, n_waypoints, tail, k, speed_cap, params)
     data = mjx.step(mx, data)
     moved = jnp.linalg.norm(agent_pos(data, params) - p0)
     return (data, k), (agent_speed(data, params), moved)
@@ -147,7 +147,7 @@ def trip(mx: mjx.Model, data: mjx.Data, waypoints: jax.Array, n_waypoints: jax.A
 
     The other agent's control is left as it is in ``data``.
     """
-    tail = _tail_lengths(waypoints, n_waypoints)
+    tail = tail_lengths(waypoints, n_waypoints)
     start = agent_pos(data, params)
     k0, zero_i = jnp.int32(0), jnp.int32(0)
     zero, one = jnp.zeros((), data.qpos.dtype), jnp.ones((), data.qpos.dtype)
@@ -194,7 +194,7 @@ def trip_trace(mx: mjx.Model, data: mjx.Data, waypoints: jax.Array, n_waypoints:
 
     For tests and plots; after arrival the controller holds the agent at the last waypoint.
     """
-    tail = _tail_lengths(waypoints, n_waypoints)
+    tail = tail_lengths(waypoints, n_waypoints)
 
     def body(carry, _):
         carry, (v, _) = _step(mx, carry, waypoints, n_waypoints, tail, speed_cap, params)
