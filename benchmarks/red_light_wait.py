@@ -32,7 +32,7 @@ def _summary(ep) -> dict:
         "n": n, "statuses": {str(k): int(v) for k, v in ep.status.value_counts().items()}}
 
 
-def main(argv=None) -> int:
+def main(argv=None) -> dict:
     from benchmarks import common
     from hrcsim import population, simulate
 
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     base = [f"human.p_follow={pf}", f"human.p_error={pe}", f"planner={planner}", f"n_humans={args.n}",
             f"batch_size={args.n}", *args.set]
     runs = [("event room", ["dynamics=event"])]
-    runs += [(f"mjx {p} s", ["dynamics=mjx", f"dynamics.control_period_s={p}"]) for p in args.periods.split(",")]
+    runs += [(f"mjx {p} s", ["dynamics=mjx", f"dynamics.control_period_s={p}"]) for p in args.periods.split(",") if p]
     doc = {"created": common.now(), "argv": sys.argv[1:] if argv is None else list(argv), "machine": common.machine(),
            "git": common.git_state(), "cell": args.cell, "runs": {}}
     for name, ov in runs:
@@ -61,8 +61,8 @@ def main(argv=None) -> int:
     if args.out:
         common.write_json(args.out, doc)
         print(f"wrote {args.out}")
-    return 0
+    return doc
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

@@ -148,3 +148,28 @@ def test_cell_ab_runs_and_the_schedule_memo_changes_no_record(tmp_path):
     assert v["solver.schedule_memo=false"]["same_records_as_ref"]
     assert all(len(x["runs"]) == 2 and x["planning_s"] > 0 for x in v.values())
     assert json.loads((tmp_path / "ab.json").read_text())["n"] == 4
+
+
+def test_red_light_wait_summary_divides_by_the_robots_blocks():
+    import pandas as pd
+
+    from benchmarks import red_light_wait
+
+    ep = pd.DataFrame({"human_red_wait_s": [10.0, 20.0, 30.0], "n_robot_green": [1, 0, 2], "n_robot_blue": [1, 0, 1],
+                       "n_robot_rejects": [9, 9, 9], "makespan": [1.0, 2.0, 3.0], "n_assigned_to_human": [0, 1, 2],
+                       "status": ["done", "done", "timeout"]})
+    s = red_light_wait._summary(ep)
+    # per block: 10/2, 20/max(0,1), 30/3; the reject count is not a block
+    assert s["wait_per_robot_block_s"]["mean"] == pytest.approx((5 + 20 + 10) / 3)
+    assert s["human_red_wait_s"]["ci95"] == pytest.approx(1.96 * 10 / 3 ** 0.5)
+    assert s["n"] == 3 and s["statuses"] == {"done": 2, "timeout": 1}
+
+
+def test_red_light_wait_runs_and_writes_json(tmp_path):
+    from benchmarks import red_light_wait
+
+    doc = red_light_wait.main(["--n", "3", "--periods", "", "--set", "solver.processes=1",
+                               "--out", str(tmp_path / "w.json")])
+    assert list(doc["runs"]) == ["event room"]
+    assert doc["runs"]["event room"]["statuses"] == {"done": 3}
+    assert json.loads((tmp_path / "w.json").read_text())["cell"] == "0.6,0.4,adaptive"
