@@ -9,7 +9,8 @@ same room in closed form (``dynamics.kinematics=room``). If the extra wait of
 mjx is a grid effect it shrinks with the period. Same humans (seed) in every
 run. Reported per run, with 95 % CI half-widths: the human's red-light wait per
 episode, the same per block the robot placed (the wait a robot action causes),
-makespan and assigned-to-human.
+makespan and assigned-to-human, and the human SA visits that ended less than
+0.1 s before the light went on (near-ties the grid may turn into waits).
 """
 
 from __future__ import annotations
@@ -21,6 +22,27 @@ from pathlib import Path
 import numpy as np
 
 METRICS = ("human_red_wait_s", "wait_per_robot_block_s", "makespan", "n_assigned_to_human")
+
+
+NEAR_TIE_S = 0.1  # a human SA visit that ends this close before the light goes on is a near-tie
+
+
+def near_ties(actions, within: float = NEAR_TIE_S) -> int:
+    """Human SA visits (H1, H4, H3: they end at SA) that end less than ``within`` before a light-on.
+
+    The light goes on at each robot zone entry (``sa_start`` of a placement,
+    ``pass_start`` of a return); such a visit got in just ahead of the robot.
+    """
+    from hrcsim import engine, task
+
+    n = 0
+    for _, g in actions.groupby("row"):
+        on = np.sort(np.concatenate([g.sa_start.dropna().to_numpy(), g.pass_start.dropna().to_numpy()]))
+        human = g[(g.agent == engine.AGENT_HUMAN) & task.human_walks(g.act)].t_end.to_numpy()
+        nxt = np.searchsorted(on, human, side="left")
+        gap = np.where(nxt < len(on), on[np.minimum(nxt, len(on) - 1)] - human, np.inf)
+        n += int(((gap >= 0) & (gap < within)).sum())
+    return n
 
 
 def _summary(ep) -> dict:
@@ -54,10 +76,10 @@ def main(argv=None) -> dict:
         cfg = common.compose(*base, *ov)
         with common.instrumented():
             r = simulate.simulate(cfg, [population.cell_from_config(cfg.human, cfg.planner)], args.n)
-        s = _summary(r.episodes) | {"wall_s": float(r.timing.total_s)}
+        s = _summary(r.episodes) | {"wall_s": float(r.timing.total_s), "near_ties": near_ties(r.actions)}
         doc["runs"][name] = s
         print(f"{name:>12}: " + ", ".join(f"{m} {s[m]['mean']:.2f} ± {s[m]['ci95']:.2f}" for m in METRICS)
-              + f"  ({s['statuses']}, {s['wall_s']:.0f} s)", flush=True)
+              + f", near-ties {s['near_ties']}  ({s['statuses']}, {s['wall_s']:.0f} s)", flush=True)
     if args.out:
         common.write_json(args.out, doc)
         print(f"wrote {args.out}")

@@ -145,6 +145,7 @@ class EpisodeState(NamedTuple):
     h_vmax: jax.Array  # largest speed over every step (m/s)
     r_vmax: jax.Array
     red_margin: jax.Array  # smallest distance of the busy robot from its SA stand at a human place/remove
+    h_robot_dist: jax.Array  # the robot's distance from its SA stand at the instant the human last got to act at SA
     n_steps: jax.Array  # physics steps taken
     n_skips: jax.Array  # skip-aheads over dwells
 
@@ -264,7 +265,7 @@ class Engine:
             tick=z, qpos=qpos, qvel=qvel,
             h_ph=z, h_place=z, h_k=z, h_timer=z, h_dwell=z, h_eta=INF,
             r_ph=z, r_place=z, r_k=z, r_timer=z, r_dwell=z, r_sa_ticks=z, r_end_tick=z, r_pass_start=INF, r_pass_end=INF,
-            min_clear=clear, h_vmax=vmax, r_vmax=vmax, red_margin=margin, n_steps=z, n_skips=z,
+            min_clear=clear, h_vmax=vmax, r_vmax=vmax, red_margin=margin, h_robot_dist=margin, n_steps=z, n_skips=z,
         )
 
     # --------------------------------------------------------------- helpers
@@ -465,11 +466,10 @@ class Engine:
             # Red-light check of the rule itself: where was the busy robot when the human
             # placed or removed a block?
             busy = s.r_phase == R_BUSY
-            dist = jnp.linalg.norm(self.dyn.positions(s.qpos)[1] - self.dyn.robot_sa)
             phys = dict(
                 h_ph=jnp.where(h_done, PH_NONE, s.h_ph),
                 r_ph=jnp.where(robot_ev, PH_NONE, s.r_ph),
-                red_margin=jnp.where((place | hret) & busy, jnp.minimum(s.red_margin, dist), s.red_margin),
+                red_margin=jnp.where((place | hret) & busy, jnp.minimum(s.red_margin, s.h_robot_dist), s.red_margin),
             )
         return s._replace(
             **phys,
@@ -529,7 +529,7 @@ class Engine:
         place = jnp.stack([s.h_place, s.r_place])
         leg = jnp.stack([jnp.where(s.h_ph == HP_BACK, 1, 0), jnp.where(s.r_ph == RP_BACK, 1, 0)])
         cap = jnp.stack([d.human_cap(ep.human.speed), d.robot_cap()])
-        qpos1, qvel1, k1, arrived, speed = d.control_step(s.qpos, s.qvel, walk, place, leg,
+        qpos1, qvel1, k1, arrived, speed, frac = d.control_step(s.qpos, s.qvel, walk, place, leg,
                                                           jnp.stack([s.h_k, s.r_k]), cap)
         qpos = jnp.where(moving, qpos1, s.qpos)
         qvel = jnp.where(moving, d.stop(qvel1, arrived), s.qvel)
@@ -542,12 +542,19 @@ class Engine:
         h_out_arr = (h_ph == HP_OUT) & arrived[0]
         h_ph = jnp.where(h_out_arr, HP_HANDLE, h_ph)
         h_timer = jnp.where(h_out_arr, tick + s.h_dwell, h_timer)
-        h_ph = jnp.where((h_ph == HP_BACK) & arrived[0], HP_AT_SA, h_ph)
+        h_back_arr = (h_ph == HP_BACK) & arrived[0]
+        h_ph = jnp.where(h_back_arr, HP_AT_SA, h_ph)
         h_due = (h_ph == s.h_ph) & h_timed & (s.h_timer <= tick)
         h_ph = jnp.where(h_due & (s.h_ph == HP_HANDLE), HP_BACK, h_ph)
         h_ph = jnp.where(h_due & (s.h_ph == HP_TABLET), HP_READY, h_ph)
-        red = busy & d.robot_in_zone(qpos)
-        h_ph = jnp.where((h_ph == HP_AT_SA) & ~red, HP_READY, h_ph)
+        in0, in1 = d.robot_in_zone(s.qpos), d.robot_in_zone(qpos)
+        # The human reached SA and the robot entered its zone in the same period: whoever
+        # crossed first, by the crossing times inside the period, has the shared area.
+        r0, r1 = d.robot_sa_distance(s.qpos), d.robot_sa_distance(qpos)
+        h_first = h_back_arr & busy & ~in0 & in1 & (frac[0] < d.zone_entry_fraction(r0, r1))
+        go = (h_ph == HP_AT_SA) & (~(busy & in1) | h_first)
+        h_ph = jnp.where(go, HP_READY, h_ph)
+        h_robot_dist = jnp.where(go, jnp.where(h_first, r0 + frac[0] * (r1 - r0), r1), s.h_robot_dist)
         h_k = jnp.where(h_out_arr | (h_due & (s.h_ph == HP_HANDLE)), 0, jnp.where(h_walk, k1[0], s.h_k))
 
         # Robot.
@@ -568,7 +575,6 @@ class Engine:
         r_k = jnp.where(r_out_arr | r_due, 0, jnp.where(r_walk, k1[1], s.r_k))
         r_ready = busy & (r_ph == RP_READY) & (s.r_ph != RP_READY)
         # The robot's stays in its SA zone, from its simulated position.
-        in0, in1 = d.robot_in_zone(s.qpos), d.robot_in_zone(qpos)
         leave = busy & in0 & ~in1
         enter = busy & ~in0 & in1
         r_sa_end = jnp.where(leave & ret, t_new, s.r_sa_end)
@@ -589,6 +595,7 @@ class Engine:
             h_ph=h_ph.astype(jnp.int32),
             h_k=h_k.astype(jnp.int32),
             h_timer=h_timer,
+            h_robot_dist=h_robot_dist,
             h_end=jnp.where(h_ph == HP_READY, t_new, s.h_end),
             r_ph=r_ph.astype(jnp.int32),
             r_k=r_k.astype(jnp.int32),

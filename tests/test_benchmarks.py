@@ -173,3 +173,25 @@ def test_red_light_wait_runs_and_writes_json(tmp_path):
     assert list(doc["runs"]) == ["event room"]
     assert doc["runs"]["event room"]["statuses"] == {"done": 3}
     assert json.loads((tmp_path / "w.json").read_text())["cell"] == "0.6,0.4,adaptive"
+
+
+def test_near_ties_count_human_visits_just_ahead_of_the_light():
+    import pandas as pd
+
+    from benchmarks import red_light_wait
+    from hrcsim import engine, task
+
+    nan = float("nan")
+    h, r = engine.AGENT_HUMAN, engine.AGENT_ROBOT
+    a = pd.DataFrame({
+        "row":      [0, 0, 0, 0, 1, 1],
+        "agent":    [r, h, h, h, r, h],
+        "act":      [1, task.H_DO, task.H_ASSIGN, task.H_RETURN, 3, task.H_DO_ASSIGNED],
+        "t_end":    [50.0, 9.95, 9.99, 30.0, 20.0, 4.96],
+        "sa_start": [10.0, nan, nan, nan, nan, nan],
+        "pass_start": [0.0, nan, nan, nan, 5.0, nan],
+    })
+    # row 0: the visit ending 0.05 s before the light at 10 s counts; the assignment (no visit)
+    # and the visit 20 s after the last light-on do not. Row 1: 0.04 s before a return's pass.
+    assert red_light_wait.near_ties(a) == 2
+    assert red_light_wait.near_ties(a, within=0.045) == 1

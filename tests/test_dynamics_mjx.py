@@ -157,3 +157,27 @@ def test_results_do_not_depend_on_burst_length(batch):
     cols = [c for c in a.episodes.columns if c != "cache_hits"]
     assert a.episodes[cols].equals(b.episodes[cols])
     assert a.actions.equals(b.actions)
+
+
+def _zone_entries(a):
+    """Times the busy robot entered its SA zone: a placement's approach, a return's way back."""
+    rb = a[a.agent == 1]
+    return np.concatenate([rb.sa_start[rb.sa_start > rb.t_start + 1e-4].to_numpy(),
+                           rb.pass_start[rb.pass_start > rb.t_start + 1e-4].to_numpy()])
+
+
+@pytest.mark.slow
+def test_a_human_reaching_sa_in_the_period_the_robot_enters_goes_first_if_it_crossed_first():
+    # 24 humans of a cell whose plans pack the human's SA visits against the robot's (docs/mjx.md).
+    cfg = compose_cfg("dynamics=mjx", "solver.processes=1", "human.p_follow=0.6", "human.p_error=0.4",
+                      "planner=adaptive")
+    r = simulate.simulate(cfg, [population.cell_from_config(cfg.human, cfg.planner)], 24)
+    ties = 0
+    for _, a in r.actions.groupby("row"):
+        human_sa = a[(a.agent == 0) & a.act.isin(PLACING)].t_end.to_numpy()
+        ties += int((np.abs(human_sa[:, None] - _zone_entries(a)[None, :]) < 1e-4).sum())
+    # Some human placed in the very period the robot entered its zone (before the rule, a
+    # same-period tie always went to the robot) ...
+    assert ties > 0
+    # ... and at that instant, interpolated inside the period, the robot was still outside.
+    assert (r.episodes.red_light_margin_m >= cfg.dynamics.red_light_zone_m).all()

@@ -195,3 +195,14 @@ def test_mjx_matches_c_mujoco(sim):
     err = np.abs(np.asarray(qpos) - np.asarray(ref)).max()
     assert err < MJX_VS_C_TOL, err
     assert np.abs(np.asarray(ref)[-1] - sim.room.home_qpos).max() > 0.5  # it really moved
+
+
+def test_crossing_fraction_orders_two_crossings_inside_a_period():
+    f = lambda d0, d1, r: float(T.crossing_fraction(jnp.float32(d0), jnp.float32(d1), r))  # noqa: E731
+    assert f(1.04, 0.98, 1.0) == pytest.approx(4 / 6, abs=1e-5)  # crossed two thirds of the way in
+    assert f(0.07, 0.01, 0.05) == pytest.approx(1 / 3, abs=1e-5)
+    assert f(0.04, 0.01, 0.05) == 0.0  # inside already
+    assert f(0.09, 0.06, 0.05) == 1.0  # still outside
+    assert f(0.06, 0.06, 0.05) == 1.0  # not moving: no crossing, no division by zero
+    # a human 1 cm outside its radius at 3 cm a period crossed before a robot 1.5 cm outside at 2 cm a period
+    assert f(0.06, 0.03, 0.05) < f(1.015, 0.995, 1.0)

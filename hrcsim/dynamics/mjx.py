@@ -135,13 +135,23 @@ class MjxDynamics(EventDynamics):
     def robot_in_zone(self, qpos):
         return mjx_trip.red_light_on(self.positions(qpos)[room_lib.ROBOT], self.robot_sa, self.zone)
 
+    def robot_sa_distance(self, qpos):
+        """The robot's distance from its SA stand point (the light is on below ``zone``)."""
+        return jnp.linalg.norm(self.positions(qpos)[room_lib.ROBOT] - self.robot_sa)
+
+    def zone_entry_fraction(self, r0, r1):
+        """When in a period the robot, going from distance ``r0`` to ``r1`` of its SA stand, entered the zone."""
+        return mjx_trip.crossing_fraction(r0, r1, self.zone)
+
     def control_step(self, qpos, qvel, walk, place, leg, k, cap):
         """One control period of both agents.
 
         ``walk`` (2,) bool: which agents follow a leg (the others get a zero
         command and, being at rest, stay put); ``place``, ``leg``, ``k`` (2,)
         int: the leg of ``legs[agent, place, leg]`` and its current waypoint;
-        ``cap`` (2,) speed caps. Returns (qpos, qvel, k, arrived (2,), speed (2,)).
+        ``cap`` (2,) speed caps. Returns (qpos, qvel, k, arrived (2,), speed (2,),
+        arrive_frac (2,): when in the period each agent crossed its arrival radius,
+        by ``mjx_trip.crossing_fraction``; meaningful where ``arrived``).
         """
         data = self._home.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros_like(self._home.ctrl))
         wps, ns, new_k = [], [], []
@@ -154,11 +164,15 @@ class MjxDynamics(EventDynamics):
             data = data.replace(ctrl=ctrl)
             wps.append((wp, n))
             new_k.append(jnp.where(walk[a], ka, k[a]))
+        before = [mjx_trip._to_last(data, wps[a][0], wps[a][1], self.params[a]) for a in (0, 1)]
         data = mjx.step(self.mx, data)
         arrived = jnp.stack([
             walk[a] & mjx_trip._arrived(data, wps[a][0], wps[a][1], new_k[a], self.params[a]) for a in (0, 1)])
         speed = jnp.stack([mjx_trip.agent_speed(data, self.params[a]) for a in (0, 1)])
-        return data.qpos, data.qvel, jnp.stack(new_k), arrived, speed
+        frac = jnp.stack([
+            mjx_trip.crossing_fraction(before[a], mjx_trip._to_last(data, wps[a][0], wps[a][1], self.params[a]),
+                                       self.params[a].arrive_tol) for a in (0, 1)])
+        return data.qpos, data.qvel, jnp.stack(new_k), arrived, speed, frac
 
     def stop(self, qvel, agent_mask):
         """``qvel`` with the agents in ``agent_mask`` (2,) at rest (an agent stops at its stand point)."""

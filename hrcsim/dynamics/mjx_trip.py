@@ -229,6 +229,14 @@ def clearance(pos_a: jax.Array, pos_b: jax.Array, radius_a, radius_b) -> jax.Arr
     return jnp.linalg.norm(pos_a - pos_b, axis=-1) - radius_a - radius_b
 
 
+def crossing_fraction(d0: jax.Array, d1: jax.Array, radius) -> jax.Array:
+    """When, as a fraction of a period, a distance going from ``d0`` to ``d1`` fell below ``radius``.
+
+    Linear in between: 0 if it was inside already, 1 if it is still outside.
+    """
+    return jnp.clip((d0 - radius) / jnp.maximum(d0 - d1, _EPS), 0.0, 1.0)
+
+
 def red_light_on(robot_pos: jax.Array, robot_sa_stand: jax.Array, zone: float = RED_LIGHT_ZONE_M) -> jax.Array:
     """The robot is at (or within ``zone`` of) its shared-area stand point."""
     return jnp.linalg.norm(robot_pos - robot_sa_stand, axis=-1) < zone
