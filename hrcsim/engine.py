@@ -508,7 +508,8 @@ class Engine:
 
         Then apply what happened: arrivals start dwells, ended dwells start
         legs, a human back at SA places or removes unless the busy robot is
-        inside its SA zone (then it waits, re-checking every period), and an
+        inside its SA zone (then it waits, re-checking every period; if both got
+        there in the same period, whoever crossed first inside it), and an
         action whose phases are over is marked due (``h_end`` / ``r_end`` =
         t) for ``_next_event``.
         """
