@@ -548,10 +548,10 @@ class Engine:
         h_due = (h_ph == s.h_ph) & h_timed & (s.h_timer <= tick)
         h_ph = jnp.where(h_due & (s.h_ph == HP_HANDLE), HP_BACK, h_ph)
         h_ph = jnp.where(h_due & (s.h_ph == HP_TABLET), HP_READY, h_ph)
-        in0, in1 = d.robot_in_zone(s.qpos), d.robot_in_zone(qpos)
+        r0, r1 = d.robot_sa_distance(s.qpos), d.robot_sa_distance(qpos)
+        in0, in1 = r0 < d.zone, r1 < d.zone  # the robot inside its red-light zone
         # The human reached SA and the robot entered its zone in the same period: whoever
         # crossed first, by the crossing times inside the period, has the shared area.
-        r0, r1 = d.robot_sa_distance(s.qpos), d.robot_sa_distance(qpos)
         h_first = h_back_arr & busy & ~in0 & in1 & (frac[0] < d.zone_entry_fraction(r0, r1))
         go = (h_ph == HP_AT_SA) & (~(busy & in1) | h_first)
         h_ph = jnp.where(go, HP_READY, h_ph)

@@ -156,7 +156,7 @@ def test_red_light_wait_summary_divides_by_the_robots_blocks():
     from benchmarks import red_light_wait
 
     ep = pd.DataFrame({"human_red_wait_s": [10.0, 20.0, 30.0], "n_robot_green": [1, 0, 2], "n_robot_blue": [1, 0, 1],
-                       "n_robot_rejects": [9, 9, 9], "makespan": [1.0, 2.0, 3.0], "n_assigned_to_human": [0, 1, 2],
+                       "n_robot_rejects": [9, 9, 9], "makespan": [1.0, 2.0, 3.0], "n_assigned_to_human": [0, 1, 2], "n_human_errors": [0, 0, 1],
                        "status": ["done", "done", "timeout"]})
     s = red_light_wait._summary(ep)
     # per block: 10/2, 20/max(0,1), 30/3; the reject count is not a block

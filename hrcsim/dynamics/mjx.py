@@ -132,9 +132,6 @@ class MjxDynamics(EventDynamics):
         p = self.positions(qpos)
         return mjx_trip.clearance(p[0], p[1], self.radius[0], self.radius[1])
 
-    def robot_in_zone(self, qpos):
-        return mjx_trip.red_light_on(self.positions(qpos)[room_lib.ROBOT], self.robot_sa, self.zone)
-
     def robot_sa_distance(self, qpos):
         """The robot's distance from its SA stand point (the light is on below ``zone``)."""
         return jnp.linalg.norm(self.positions(qpos)[room_lib.ROBOT] - self.robot_sa)
