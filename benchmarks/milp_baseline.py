@@ -129,7 +129,7 @@ def lin1(inst: pm.Instance, scale: int, forbidden=(), strict: bool = False, solv
     m += z - pulp.lpSum(float(a[i]) * q[i] for i in idx) >= 0
     m += z - pulp.lpSum(float(b[i]) * (1 - q[i]) for i in idx) >= load
     u = [i for i in idx if inst.startable[i]]
-    if u:
+    if u and (inst.rules.keep_startable == "always" or not inst.corr.any()):  # as planner._allocate
         m += pulp.lpSum(q[i] for i in u) <= len(u) - 1
     if not strict:
         for i in idx:  # eq. opt2_cons5: who holds a block of the spot's color

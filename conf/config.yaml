@@ -1,12 +1,13 @@
 # hrcsim: one scenario, one population cell, one planner.
 defaults:
   - run_schema
-  - scenario: kitting
   - human: cell
   - planner: adaptive
   - dynamics: mjx  # SPEC §8 default; dynamics=event is the fast cross-check
   - solver: cpsat
   - population: cell
+  # The world last: scenario=sim2022 also sets human, robot, estimator and planner keys.
+  - scenario: kitting
   - render: default
   - _self_
 

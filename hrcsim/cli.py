@@ -227,7 +227,7 @@ def task_render(cfg) -> None:
         print(f"  wrote {out / name}")
     if not pictures:
         return
-    scen = scenario.build(obj.scenario, obj.robot)
+    scen = scenario.build(obj.scenario, obj.robot, float(obj.planner.assumed_human_speed))
     try:
         pics = render.render_episode(
             r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
@@ -293,7 +293,7 @@ def cmd_offline(args: list[str]) -> int:
     except (HydraException, OmegaConfBaseException) as exc:
         _fail(str(exc))
     obj = _prepare(cfg)
-    scen = scenario.build(obj.scenario, obj.robot)
+    scen = scenario.build(obj.scenario, obj.robot, float(obj.planner.assumed_human_speed))
     print(json.dumps(offline.offline_allocation(scen, float(obj.human.speed), obj.solver)))
     return 0
 

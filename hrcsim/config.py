@@ -15,9 +15,45 @@ from omegaconf import MISSING
 
 
 @dataclass
-class ScenarioConfig:
-    """The kitting task (SPEC §2): pattern, tables, distances, stocks."""
+class Sim2022Geometry:
+    """The paper's 2022 simulation world (SPEC §11.2): points in pixels, speeds in pixels per second."""
 
+    human_table_px: list = field(default_factory=lambda: [210.0, 340.0])
+    robot_table_px: list = field(default_factory=lambda: [210.0, 500.0])
+    # Stand points at the four workspaces W1..W4, per agent.
+    human_ws_px: list = field(
+        default_factory=lambda: [[717.0, 110.0], [1540.0, 100.0], [1540.0, 600.0], [850.0, 740.0]]
+    )
+    robot_ws_px: list = field(
+        default_factory=lambda: [[849.0, 110.0], [1540.0, 233.0], [1540.0, 750.0], [717.0, 740.0]]
+    )
+    human_px_per_s: float = 200.0
+    robot_px_per_s: float = 150.0
+    robot_extra_s: float = 2.0  # added to every robot subtask time by the reference planner
+    # Metres per pixel: the nominal human speed (1.2 m/s) covers human_px_per_s pixels a second.
+    m_per_px: float = 0.006
+    # Table exclusion: the human cannot reach its table while the busy robot is this close to its own.
+    table_zone_px: float = 90.0
+    human_far_ws: list = field(default_factory=lambda: [2, 3])  # far workspaces of the human (1-based)
+    # nominal: both agents act in the planner's times; as_run: as the 2022 code's threads moved them
+    # (SPEC §11.2): whole-second human legs in steps, carrying 1.5x slower, the robot in fixed pixel steps.
+    timing: str = "nominal"
+    step_s: float = 0.064  # one motion step of the 2022 code (time_step)
+    carry_step_s: float = 0.096  # a human carrying step in its fast mode (time_step / 10 * rfast)
+    robot_step_px: float = 9.6  # pixels per robot step
+    robot_arrive_px: float = 10.0  # a robot leg ends this close to its goal
+    # The fixed pattern, workspace by workspace (the reference's y/r/g/b named by hrcsim's colors).
+    colors: list = field(default_factory=lambda: [
+        ["orange"] * 4 + ["pink"], ["pink"] * 4 + ["green"], ["green"] * 4 + ["blue"], ["blue"] * 4 + ["orange"],
+    ])
+
+
+@dataclass
+class ScenarioConfig:
+    """The world and task (SPEC §2, §11): pattern, tables, distances, stocks."""
+
+    # kitting: the user-study room (SPEC §2-3); sim2022: the paper's simulation world (SPEC §11).
+    name: str = "kitting"
     pattern: str = "B"
     patterns_file: str = ""  # empty: the copy of the study's patterns.json shipped in the package
     # Which table of each agent holds each color.
@@ -34,6 +70,15 @@ class ScenarioConfig:
     d_handle_m: float = 6.0
     human_stock: int = 10  # blocks of each color on the human's tables
     robot_stock: int = 8  # blocks of each color on the robot's tables
+    # One table that both agents take from (sim2022); then human_stock is its stock per color.
+    shared_stock: bool = False
+    # Scale every robot time (planned and executed) so that the robot's total nominal time over the
+    # 20 subtasks is this multiple of the human's at the planner's speed; null = the world's own times.
+    robot_time_ratio: Optional[float] = None
+    # Precedence of the 2022 world (SPEC §11.3): a spot counts as done for its chain successor once
+    # an agent has taken it (block in hand), not only once its block is placed.
+    release_on_selection: bool = False
+    sim2022: Sim2022Geometry = field(default_factory=Sim2022Geometry)
 
 
 @dataclass
@@ -60,6 +105,10 @@ class HumanConfig:
     assign_poly: list = field(default_factory=lambda: [0.3636, -1.356, 0.9982])
     assign_time_s: float = 2.0  # tablet time of an assignment to the robot (H2)
     reject_time_s: float = 5.0  # extra effort of rejecting a robot assignment (H6)
+    # spec: the decision procedure of SPEC §4; sim2022: the 2022 reference human of SPEC §11.3.
+    policy: str = "spec"
+    cascade: bool = True  # sim2022: an erring human may place on top of an uncorrected wrong block
+    take_back: bool = True  # sim2022: with nothing else to do, take back a tray block (a wrong one: double error)
     drift: DriftConfig = field(default_factory=DriftConfig)
 
 
@@ -71,6 +120,11 @@ class RobotConfig:
     nominal_s: dict = field(default_factory=lambda: {"RT1": 55.0, "RT2": 75.0})
     measured_s: dict = field(default_factory=lambda: {"RT1": 140.0, "RT2": 158.0, "return": 170.0})
     sa_dwell_s: float = 10.0  # time the robot spends at the shared area per action (red light on)
+    # Wait for the human's first action before the first plan (the study robot); false: plan at t = 0.
+    waits_for_first_action: bool = True
+    # Simulated seconds each plan takes before the robot's action starts (the 2022 code counted
+    # its solver's wall time; dynamics=event only). 0: planning takes no simulated time.
+    plan_time_s: float = 0.0
 
 
 @dataclass
@@ -85,6 +139,15 @@ class EstimatorConfig:
     lead_weight: float = 10.0  # a: weight of an assignment to the robot among leading actions
     eps: float = 1e-3
     empty_lead: float = 0.95  # likelihood factor of an assignment with an empty history
+    # Whether an assignment to the robot seen with an empty history moves the belief (the study
+    # robot: yes, by empty_lead); false: an empty history gives a flat likelihood (2022 reference).
+    empty_assign_informative: bool = True
+    # Follow class of a wrong-color assignment to the robot: assign (F1, a leading action) or
+    # other (F3, as the 2022 reference code codes it).
+    wrong_assign_class: str = "assign"
+    # When a human placement is judged right or wrong: at placement (the robot sees the block)
+    # or at selection (the 2022 reference knows the action's type when it is chosen).
+    error_observed_at: str = "placement"
     sn_scale: float = 0.1
     sn_shape: float = 0.1
     sn_loc_cap: float = 1.1
@@ -102,6 +165,20 @@ class PlannerConfig:
     assumed_human_speed: float = 1.2  # m/s: the planner's model of every human (the study planner's)
     cf_factor: float = 1.5  # c_f = c_v = cf_factor * (max t^r + max t^h)
     ce_factor: float = 2.0  # c_e = ce_factor * c_f
+    # "The robot keeps one startable subtask": no_correction = only while no wrong block awaits its
+    # correction (both reference planners); always = the earlier hrcsim rule.
+    keep_startable: str = "no_correction"
+    # Assign a spot as soon as the human has taken its chain predecessor (block in hand).
+    preassign: bool = True
+    # Robot-side switching penalty of a spot assigned to the human: cv = c_v (SPEC §6);
+    # tr_pf = t_r * p_f (the 2022 reference, SPEC §11.4.3).
+    robot_switch: str = "cv"
+    correction_load: bool = True  # pending corrections add their return times to the robot's load
+    # Which of the human's feasible spots the robot assigns now: feasible = all of them; needed =
+    # only those the schedule starts before the robot's first action ends (+ assign_lag_s): the
+    # robot tells the human the rest at a later decision.
+    assign_when: str = "feasible"
+    assign_lag_s: float = 0.0
 
 
 @dataclass

@@ -25,7 +25,7 @@ R_NEEDS_PLAN = 1  # idle, the host must plan
 R_BUSY = 2
 R_IDLE = 3  # the last plan had nothing for it; re-plans when the task changes
 
-PHYSICAL_HUMAN = (task.H_DO, task.H_DO_ASSIGNED, task.H_RETURN)
+HUMAN_POLICIES = ("spec", "sim2022")  # human.policy: SPEC §4, or the 2022 reference human (SPEC §11.3)
 
 # Physical phases of an action (``dynamics=mjx`` only; the event backend leaves them at NONE).
 PH_NONE = 0
@@ -169,7 +169,7 @@ class DecisionView(NamedTuple):
 class Engine:
     """Static, host-side description of a run; builds the jitted round functions."""
 
-    def __init__(self, scenario, human_cfg, est_cfg, episode_cfg, dynamics):
+    def __init__(self, scenario, human_cfg, est_cfg, episode_cfg, dynamics, robot_cfg=None):
         self.scenario = scenario
         self.dyn = dynamics
         self.est = estimator.make_params(est_cfg)
@@ -186,9 +186,24 @@ class Engine:
             close_weight=float(human_cfg.close_weight),
             far_weight=float(human_cfg.far_weight),
             assign_poly=tuple(float(x) for x in human_cfg.assign_poly),
-            human_far=jnp.asarray(scenario.human_far),
+            spot_far=jnp.asarray(scenario.human_far_spot),
             colors=self.colors,
+            cascade=bool(getattr(human_cfg, "cascade", True)),
+            take_back=bool(getattr(human_cfg, "take_back", True)),
         )
+        policy = str(getattr(human_cfg, "policy", "spec"))
+        if policy not in HUMAN_POLICIES:
+            raise ValueError(f"human.policy={policy!r}: allowed: {list(HUMAN_POLICIES)}")
+        self.policy = policy
+        self.wrong_assign_class = {"assign": task.F_ASSIGN, "other": task.F_OTHER}[
+            str(getattr(est_cfg, "wrong_assign_class", "assign"))]
+        self.error_at_selection = str(getattr(est_cfg, "error_observed_at", "placement")) == "selection"
+        self.waits_first = True if robot_cfg is None else bool(getattr(robot_cfg, "waits_for_first_action", True))
+        self.shared_stock = bool(getattr(scenario, "shared_stock", False))
+        self.release_on_selection = bool(getattr(scenario, "release_on_selection", False))
+        self.plan_time = 0.0 if robot_cfg is None else float(getattr(robot_cfg, "plan_time_s", 0.0))
+        if self.plan_time > 0 and getattr(dynamics, "physical", False):
+            raise ValueError(f"robot.plan_time_s={self.plan_time!r}: allowed with dynamics=mjx: 0 (event only)")
         # (round function, batch, devices) already run once: a run's timing counts only the
         # first call of each as compilation, also when a sweep's later cells reuse the engine.
         self.first_calls: set[tuple] = set()
@@ -228,7 +243,7 @@ class Engine:
             p_follow=ep.human.p_follow.astype(jnp.float32),
             p_error=ep.human.p_error.astype(jnp.float32),
             drifted=jnp.bool_(False),
-            r_phase=jnp.int32(R_WAIT_FIRST),
+            r_phase=jnp.int32(R_WAIT_FIRST if self.waits_first else R_NEEDS_PLAN),
             r_act=z,
             r_spot=jnp.int32(-1),
             r_end=INF,
@@ -280,7 +295,10 @@ class Engine:
         """Empty spots nobody works on whose predecessor holds a block."""
         idx = jnp.arange(task.N_SPOTS)
         busy = (idx == self._robot_busy_spot(s)) | (idx == self._human_busy_spot(s))
-        pred_ok = (self.pred < 0) | (s.spot_block[jnp.maximum(self.pred, 0)] >= 0)
+        pred = jnp.maximum(self.pred, 0)
+        pred_ok = (self.pred < 0) | (s.spot_block[pred] >= 0)
+        if self.release_on_selection:  # the 2022 code's precedence: a started predecessor counts as done
+            pred_ok = pred_ok | ((self.pred >= 0) & (self.pred == self._robot_busy_spot(s)))
         return (s.spot_block < 0) & ~busy & pred_ok
 
     def _pending_assignments(self, s):
@@ -299,8 +317,14 @@ class Engine:
 
         available = self._available(s)
         idx = jnp.arange(task.N_SPOTS)
-        misplaced_free = (s.spot_state == task.MISPLACED) & (idx != self._robot_busy_spot(s))
-        ch = human.decide(self.consts, p_follow, p_error, hp.p_assign, k_choice, s.spot_state, available, s.human_stock, misplaced_free)
+        if self.policy == "sim2022":
+            pred_wrong = (self.pred >= 0) & (s.spot_state[jnp.maximum(self.pred, 0)] == task.MISPLACED)
+            ch = human.decide_sim2022(self.consts, p_follow, p_error, hp.p_assign, k_choice, s.spot_state,
+                                      available, s.human_stock, pred_wrong)
+        else:
+            misplaced_free = (s.spot_state == task.MISPLACED) & (idx != self._robot_busy_spot(s))
+            ch = human.decide(self.consts, p_follow, p_error, hp.p_assign, k_choice, s.spot_state, available,
+                              s.human_stock, misplaced_free)
         act, spot = ch.act, ch.spot
         sp = jnp.maximum(spot, 0)
         color = jnp.where(act == task.H_RETURN, s.spot_block[sp], ch.color)
@@ -308,17 +332,15 @@ class Engine:
         none = act == task.H_NONE
 
         # Beliefs: the choice is a following observation, an assignment also an error one.
-        pending = self._pending_assignments(s)
-        f_cls = jnp.select(
-            [act == task.H_DO_ASSIGNED, act == task.H_ASSIGN],
-            [task.F_FOLLOW, task.F_ASSIGN],
-            task.F_OTHER,
-        )
-        f_relevant = (act == task.H_DO_ASSIGNED) | (act == task.H_ASSIGN) | (act == task.H_DO) | (act == task.H_REJECT)
-        belief = estimator.update_follow(self.est, s.belief, f_cls, ep.adaptive & pending & ch.real_choice & f_relevant)
-        belief = estimator.update_error(self.est, belief, ch.wrong, ep.adaptive & (act == task.H_ASSIGN))
+        belief = estimator.update_follow(
+            self.est, s.belief, *self.follow_observation(s, act, ch.wrong, ch.real_choice, ep.adaptive))
+        judged = (act == task.H_ASSIGN) | ((act == task.H_DO) & self.error_at_selection)
+        belief = estimator.update_error(self.est, belief, ch.wrong, ep.adaptive & judged)
 
         state = s.spot_state
+        # Taking a block back from the robot's tray (sim2022): the spot is no longer the robot's.
+        on_tray = (state == task.ASSIGNED_ROBOT_CORRECT) | (state == task.ASSIGNED_ROBOT_WRONG)
+        state = jnp.where((idx == spot) & (act == task.H_DO) & on_tray, task.INITIAL, state)
         state = jnp.where(
             (idx == spot) & (act == task.H_ASSIGN),
             jnp.where(ch.wrong, task.ASSIGNED_ROBOT_WRONG, task.ASSIGNED_ROBOT_CORRECT),
@@ -327,16 +349,16 @@ class Engine:
         state = jnp.where((idx == spot) & (act == task.H_REJECT), task.INITIAL, state)
         stock = s.human_stock - jnp.where(is_place, jax.nn.one_hot(jnp.maximum(color, 0), task.N_COLORS, dtype=jnp.int32), 0)
 
-        dur = self.dyn.human_duration(ep.dyn, hp.speed, act, color, k_dur)
+        dur = self.dyn.human_duration(ep.dyn, hp.speed, act, spot, color, k_dur)
         wake = (s.r_phase == R_WAIT_FIRST) | (s.r_phase == R_IDLE)
         if self.physical:
-            phys = self._human_starts(ep, s, act, color, dur, k_dur)
-            h_end = INF
+            phys = self._human_starts(ep, s, act, spot, color, dur, k_dur)
+            h_end = jnp.where(phys["h_ph"] == HP_READY, s.t, INF)  # a 0 s tablet action ends now
             travel = s.h_travel  # measured step by step
         else:
             phys = dict(h_eta=jnp.where(none, INF, s.t + dur))
             h_end = jnp.where(none, INF, s.t + dur + self.dyn.human_lag(ep.dyn, act))
-            travel = s.h_travel + self.dyn.human_travel(act, color)
+            travel = s.h_travel + self.dyn.human_travel(act, spot, color)
         n = s.n._replace(
             assigned_to_robot=s.n.assigned_to_robot + (act == task.H_ASSIGN),
             wrong_assignments=s.n.wrong_assignments + ((act == task.H_ASSIGN) & ch.wrong),
@@ -363,19 +385,33 @@ class Engine:
             **phys,
         )
 
-    def _human_starts(self, ep, s, act, color, dur, key):
+    def _human_starts(self, ep, s, act, spot, color, dur, key):
         """Phase, leg and dwells of a human action that starts now (mjx)."""
         d = self.dyn
         walks = task.human_walks(act)
         tablet = (act == task.H_ASSIGN) | (act == task.H_REJECT)
         return dict(
-            h_ph=jnp.select([walks, tablet], [HP_OUT, HP_TABLET], PH_NONE).astype(jnp.int32),
-            h_place=d.human_place_of(color),
+            h_ph=jnp.select([walks, tablet & (d.ticks(dur) > 0), tablet], [HP_OUT, HP_TABLET, HP_READY],
+                            PH_NONE).astype(jnp.int32),
+            h_place=d.human_place_of(spot, color),
             h_k=jnp.int32(0),
             h_timer=s.tick + d.ticks(dur),  # used by the tablet phase
             h_dwell=d.ticks(d.human_handle_s(ep.human.speed, key)),
             h_eta=jnp.where(act == task.H_NONE, INF, s.t + dur),
         )
+
+    def follow_observation(self, s: EpisodeState, act, wrong, real_choice, adaptive):
+        """(class, observed) of the human action ``act`` chosen in state ``s`` (SPEC §5).
+
+        The robot learns from real choices only; whether an action counts
+        (``estimator.follow_observed``) is the same rule the replay of the real
+        sessions uses. H3 (removing a block) is no following action.
+        """
+        cls = estimator.follow_class(act == task.H_DO_ASSIGNED, act == task.H_ASSIGN, wrong, self.wrong_assign_class)
+        leading = (act == task.H_DO_ASSIGNED) | (act == task.H_ASSIGN) | (act == task.H_DO) | (act == task.H_REJECT)
+        cls = jnp.where(leading, cls, 0)
+        seen = estimator.follow_observed(cls, self._pending_assignments(s))
+        return cls, adaptive & real_choice & seen
 
     # ----------------------------------------------------------- next event
     def _next_event(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
@@ -408,7 +444,8 @@ class Engine:
         place = h_done & ((s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED))
         hret = h_done & (s.h_act == task.H_RETURN)
         hs = jnp.maximum(s.h_spot, 0)
-        correct = s.h_color == self.colors[hs]
+        # A placement is wrong when the color is, or when the human erred on top of a wrong block (sim2022).
+        correct = (s.h_color == self.colors[hs]) & ~s.h_wrong
         at_h = idx == s.h_spot
 
         block = s.spot_block
@@ -420,7 +457,8 @@ class Engine:
         hc = jax.nn.one_hot(jnp.maximum(s.h_color, 0), task.N_COLORS, dtype=jnp.int32)
         human_stock = s.human_stock + jnp.where(hret, hc, 0)
         placed = s.placed.at[0].add(jnp.where(place & correct, hc, 0))
-        belief = estimator.update_error(self.est, s.belief, ~correct, ep.adaptive & place & (s.h_act == task.H_DO))
+        seen_now = ep.adaptive & place & (s.h_act == task.H_DO) & (not self.error_at_selection)
+        belief = estimator.update_error(self.est, s.belief, ~correct, seen_now)
 
         # Robot event: its physical action ends; it needs a plan.
         rs = jnp.maximum(s.r_spot, 0)
@@ -541,9 +579,9 @@ class Engine:
         h_ph = s.h_ph
         h_timer = s.h_timer
         h_out_arr = (h_ph == HP_OUT) & arrived[0]
-        h_ph = jnp.where(h_out_arr, HP_HANDLE, h_ph)
+        h_ph = jnp.where(h_out_arr, jnp.where(s.h_dwell > 0, HP_HANDLE, HP_BACK), h_ph)  # no dwell: turn back
         h_timer = jnp.where(h_out_arr, tick + s.h_dwell, h_timer)
-        h_back_arr = (h_ph == HP_BACK) & arrived[0]
+        h_back_arr = (s.h_ph == HP_BACK) & arrived[0]
         h_ph = jnp.where(h_back_arr, HP_AT_SA, h_ph)
         h_due = (h_ph == s.h_ph) & h_timed & (s.h_timer <= tick)
         h_ph = jnp.where(h_due & (s.h_ph == HP_HANDLE), HP_BACK, h_ph)
@@ -566,7 +604,7 @@ class Engine:
         r_back_arr = (r_ph == RP_BACK) & arrived[1]
         r_ph = jnp.where(r_out_arr, RP_AWAY, r_ph)
         r_timer = jnp.where(r_out_arr, tick + s.r_dwell, r_timer)
-        r_ph = jnp.where(r_back_arr, jnp.where(ret, RP_READY, RP_POST), r_ph)
+        r_ph = jnp.where(r_back_arr, jnp.where(ret | (s.r_end_tick <= tick), RP_READY, RP_POST), r_ph)
         # Placing at SA ends at the action's nominal end (the dwell absorbs the stepped travel's deviation).
         r_timer = jnp.where(r_back_arr, jnp.maximum(s.r_end_tick, tick), r_timer)
         r_due = (r_ph == s.r_ph) & r_timed & (s.r_timer <= tick)
@@ -707,7 +745,7 @@ class Engine:
             spot_state=s.spot_state,
             human_spot=hs,
             human_remaining=remaining,
-            robot_can=s.robot_stock[self.colors] > 0,
+            robot_can=(s.human_stock if self.shared_stock else s.robot_stock)[self.colors] > 0,
             human_can=s.human_stock[self.colors] > 0,
             b_f=s.belief.b_f,
             b_e=s.belief.b_e,
@@ -734,13 +772,21 @@ class Engine:
         n_assigned = s.n.assigned_to_human + assign.sum()
 
         dur, sa0, sa1, pass0, pass1 = self.dyn.robot_timing(action, spot, k_dur)
+        if self.plan_time > 0:
+            # Planning in simulated time (an option, SPEC §11.2): the robot stands at home first;
+            # a red-light interval that starts with the action starts with the planning.
+            d = jnp.float32(self.plan_time)
+            dur = dur + d
+            sa0, pass0 = (jnp.where(x == 0, 0.0, x + d) for x in (sa0, pass0))
+            sa1, pass1 = sa1 + d, pass1 + d
         places = (action == task.R_DO) | (action == task.R_DO_ASSIGNED)
         # Doing a spot it had assigned to the human cancels that assignment (R5).
         took_back = places & (s.spot_state[sp] == task.ASSIGNED_HUMAN)
         state = jnp.where((idx == sp) & took_back, task.INITIAL, state)
-        robot_stock = s.robot_stock - jnp.where(
-            places, jax.nn.one_hot(self.colors[sp], task.N_COLORS, dtype=jnp.int32), 0
-        )
+        taken = jnp.where(places, jax.nn.one_hot(self.colors[sp], task.N_COLORS, dtype=jnp.int32), 0)
+        # One shared table (sim2022): the robot takes from the human's stock.
+        robot_stock = s.robot_stock if self.shared_stock else s.robot_stock - taken
+        human_stock = s.human_stock - taken if self.shared_stock else s.human_stock
         k = jnp.minimum(s.n.decisions, self.n_traj - 1)
         in_range = has & (s.n.decisions < self.n_traj)
         n = s.n._replace(
@@ -773,7 +819,7 @@ class Engine:
             ret = action == task.R_RETURN
             r_ticks = self.dyn.ticks(sa)
             phys = dict(
-                r_ph=jnp.where(start, jnp.where(ret, RP_PRE, RP_OUT), s.r_ph).astype(jnp.int32),
+                r_ph=jnp.where(start, jnp.where(ret & (r_ticks > 0), RP_PRE, RP_OUT), s.r_ph).astype(jnp.int32),
                 r_place=jnp.where(start, place, s.r_place).astype(jnp.int32),
                 r_k=jnp.where(start, 0, s.r_k).astype(jnp.int32),
                 r_timer=jnp.where(start, s.tick + r_ticks, s.r_timer),
@@ -801,6 +847,7 @@ class Engine:
             key=jnp.where(has, key, s.key),
             spot_state=state,
             robot_stock=robot_stock,
+            human_stock=human_stock,
             r_phase=jnp.where(has, new_phase, s.r_phase),
             r_act=jnp.where(has, action, s.r_act),
             r_spot=jnp.where(has & physical, spot, s.r_spot),

@@ -38,6 +38,7 @@ class EstimatorParams(NamedTuple):
     lead_weight: float  # a: weight of an assignment to the robot among leading actions
     eps: float  # floor of every likelihood
     empty_lead: float  # likelihood factor of an assignment seen with an empty history
+    empty_informative: bool = True  # False: an empty history gives a flat likelihood to every action
 
 
 class Belief(NamedTuple):
@@ -108,7 +109,36 @@ def make_params(cfg) -> EstimatorParams:
         lead_weight=float(cfg.lead_weight),
         eps=float(cfg.eps),
         empty_lead=float(cfg.empty_lead),
+        empty_informative=bool(getattr(cfg, "empty_assign_informative", True)),
     )
+
+
+# ---------------------------------------------------------------------------
+# What the robot learns from (shared by the engine and the replay of real sessions)
+
+
+def follow_class(follows, assigns, wrong_assign=False, wrong_assign_class=F_ASSIGN):
+    """The following class of one human action (numpy or JAX; booleans in).
+
+    ``follows``: it did a subtask the robot assigned (F2). ``assigns``: it
+    assigned one to the robot (F1, or ``wrong_assign_class`` when the named
+    color was wrong). Anything else it did is F3.
+    """
+    xp = jnp if any(isinstance(x, jax.Array) for x in (follows, assigns, wrong_assign)) else np
+    a_cls = xp.where(wrong_assign, wrong_assign_class, F_ASSIGN)
+    return xp.where(follows, F_FOLLOW, xp.where(assigns, a_cls, F_OTHER))
+
+
+def follow_observed(cls, pending_before):
+    """Whether an action of class ``cls`` is a following observation (SPEC §5).
+
+    An action counts while assignments were pending before it (robot to
+    human, or human to robot); an assignment to the robot is itself pending,
+    so it counts even when nothing was pending before it, the episode's first
+    action included. Real-choice filtering is the caller's.
+    """
+    xp = jnp if any(isinstance(x, jax.Array) for x in (cls, pending_before)) else np
+    return xp.asarray((cls == F_ASSIGN) | ((cls != 0) & pending_before))
 
 
 # ---------------------------------------------------------------------------
@@ -167,9 +197,9 @@ def follow_likelihood(params: EstimatorParams, hist_f: jax.Array, obs: jax.Array
     pi_follow = jnp.maximum(params.eps, y * f2 / safe_d)
     pi_lead = jnp.maximum(params.eps, (1 - y) * lead / safe_d)
     pi = jnp.where(obs == F_FOLLOW, pi_follow, pi_lead)
-    # With nothing remembered only an assignment to the robot is informative.
+    # With nothing remembered only an assignment to the robot is informative (if at all).
     pi_empty = jnp.where(
-        obs == F_ASSIGN,
+        (obs == F_ASSIGN) & params.empty_informative,
         jnp.maximum(params.eps, (1 - y) * params.empty_lead),
         jnp.ones_like(y),
     )

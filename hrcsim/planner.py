@@ -94,6 +94,63 @@ class Decision:
     c_f: float
     c_v: float
     c_e: float
+    rules: "Rules" = None  # planner rules of the world (None: the defaults)
+
+
+KEEP_STARTABLE = ("no_correction", "always")
+ROBOT_SWITCH = ("cv", "tr_pf")
+ASSIGN_WHEN = ("feasible", "needed")
+
+
+@dataclass(frozen=True)
+class Rules:
+    """The planner's rules that differ between worlds or are kept as options (config ``planner``).
+
+    ``keep_startable``: when "the robot keeps one startable subtask" applies
+    (no_correction: only while no wrong block awaits its correction; always).
+    ``preassign``: a spot whose chain predecessor the human has in hand may
+    be assigned now. ``robot_switch``: the robot-side penalty of a spot
+    assigned to the human (cv: c_v; tr_pf: t_r * p_f). ``correction_load``:
+    pending corrections add to the robot's load in the allocation.
+    """
+
+    keep_startable: str = "no_correction"
+    preassign: bool = True
+    robot_switch: str = "cv"
+    correction_load: bool = True
+    assign_when: str = "feasible"
+    assign_lag_s: float = 0.0
+    release_on_selection: bool = False
+
+    def key(self) -> bytes:
+        return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
+                f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
+                f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}").encode()
+
+
+DEFAULT_RULES = Rules()
+
+
+def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
+    """``Rules`` from a planner config section (missing keys keep their defaults) and the world's
+    precedence rule (``scenario.release_on_selection``)."""
+    d = DEFAULT_RULES
+    r = Rules(
+        keep_startable=str(getattr(planner_cfg, "keep_startable", d.keep_startable)),
+        preassign=bool(getattr(planner_cfg, "preassign", d.preassign)),
+        robot_switch=str(getattr(planner_cfg, "robot_switch", d.robot_switch)),
+        correction_load=bool(getattr(planner_cfg, "correction_load", d.correction_load)),
+        assign_when=str(getattr(planner_cfg, "assign_when", d.assign_when)),
+        assign_lag_s=float(getattr(planner_cfg, "assign_lag_s", d.assign_lag_s)),
+        release_on_selection=bool(release_on_selection),
+    )
+    if r.assign_when not in ASSIGN_WHEN:
+        raise ValueError(f"planner.assign_when={r.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
+    if r.keep_startable not in KEEP_STARTABLE:
+        raise ValueError(f"planner.keep_startable={r.keep_startable!r}: allowed: {list(KEEP_STARTABLE)}")
+    if r.robot_switch not in ROBOT_SWITCH:
+        raise ValueError(f"planner.robot_switch={r.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
+    return r
 
 
 @dataclass(frozen=True)
@@ -132,6 +189,7 @@ class Instance:
     corr: np.ndarray  # (20,) bool: misplaced spots with a correction subtask
     startable: np.ndarray  # (20,) bool: U, spots the robot could start now by placing a block
     pred_ready: np.ndarray  # (20,) bool: first in chain, or predecessor placed correctly and not in hand
+    pred_taken: np.ndarray  # (20,) bool: predecessor in the human's hand, and pre-assignment is on
     excluded: np.ndarray  # (20,) bool
     human_busy: np.ndarray  # (20,) bool
     dh: np.ndarray  # (20,) int human durations, scaled
@@ -144,6 +202,7 @@ class Instance:
     c_f: float
     c_v: float
     c_e: float
+    rules: Rules = DEFAULT_RULES
 
 
 @dataclass(frozen=True)
@@ -196,7 +255,12 @@ def prepare(d: Decision, scale: int) -> Instance:
     pred_ready = np.array(
         [p < 0 or (st[p] == task.PLACED_CORRECT and not human_busy[p]) for p in _PRED]
     )
-    startable = in_i & robot_can & np.isin(st, _REDO_STATES) & pred_ready
+    rules = d.rules or DEFAULT_RULES
+    # In the human's hand: it is placing a block there (not removing a wrong one).
+    in_hand = np.array([p >= 0 and bool(human_busy[p]) and st[p] != task.MISPLACED for p in _PRED])
+    # The 2022 world's precedence: a taken predecessor already releases the spot, for the robot too.
+    startable = in_i & robot_can & np.isin(st, _REDO_STATES) & (pred_ready | (in_hand & rules.release_on_selection))
+    pred_taken = in_hand & (rules.preassign or rules.release_on_selection)
     busy_end = int(np.rint(max(0.0, float(d.human_remaining)) * scale))
     if human_busy.any():
         busy_end = max(1, busy_end)  # the action is not over at the decision time
@@ -207,6 +271,7 @@ def prepare(d: Decision, scale: int) -> Instance:
         corr=corr,
         startable=startable,
         pred_ready=pred_ready,
+        pred_taken=pred_taken,
         excluded=excluded,
         human_busy=human_busy,
         dh=_scaled(d.t_h, scale),
@@ -219,6 +284,7 @@ def prepare(d: Decision, scale: int) -> Instance:
         c_f=_canon(d.c_f),
         c_v=_canon(d.c_v),
         c_e=_canon(d.c_e),
+        rules=rules,
     )
 
 
@@ -249,8 +315,11 @@ def allocation_costs(inst: Instance, scale: int) -> tuple[np.ndarray, np.ndarray
     x_robot = (inst.state == task.ASSIGNED_ROBOT_CORRECT).astype(float)
     x_human = (inst.state == task.ASSIGNED_HUMAN).astype(float)
     ch = np.rint(inst.dh * inst.p_f + scale * (inst.c_f * (1.0 - inst.p_f) + inst.c_v * x_robot))
-    cr = np.rint(inst.dr + scale * (inst.p_e * inst.c_e + inst.c_v * x_human))
-    load = int(inst.dr[inst.corr].sum())
+    if inst.rules.robot_switch == "tr_pf":  # the 2022 reference: t_r (1 + p_f x_human)
+        cr = np.rint(inst.dr * (1.0 + inst.p_f * x_human) + scale * inst.p_e * inst.c_e)
+    else:
+        cr = np.rint(inst.dr + scale * (inst.p_e * inst.c_e + inst.c_v * x_human))
+    load = int(inst.dr[inst.corr].sum()) if inst.rules.correction_load else 0
     return ch.astype(np.int64), cr.astype(np.int64), load
 
 
@@ -282,7 +351,9 @@ def _allocate(
     m.add(z >= sum(int(ch[i]) * q[i] for i in idx))
     m.add(z >= sum(int(cr[i]) * (1 - q[i]) for i in idx) + load)
     u = [i for i in idx if inst.startable[i]]
-    if u:
+    # The robot keeps one startable subtask, unless (default) a wrong block awaits its correction.
+    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
+    if u and keep:
         m.add(sum(q[i] for i in u) <= len(u) - 1)
     for f in clauses:
         m.add_bool_or([q[i] if f[i] == Q_ROBOT else q[i].Not() for i in idx])
@@ -342,7 +413,7 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
         bounds = []
         if p >= 0 and inst.in_i[p]:
             bounds.append(e[p])
-        elif p >= 0 and inst.human_busy[p]:
+        elif p >= 0 and inst.human_busy[p] and not (inst.rules.release_on_selection and inst.pred_taken[i]):
             bounds.append(inst.busy_end)
         if i in ee:
             bounds.append(ee[i])
@@ -386,10 +457,13 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
         return out
 
     # Allocation subtasks take no time and share no resource, so each goes at
-    # the earliest time its bounds allow (never after its spot's start).
+    # the earliest time its bounds allow (never after its spot's start). With
+    # pre-assignment the bound of a predecessor in the human's hand is its start, now.
     sa = np.full(task.N_SPOTS, -1, dtype=np.int64)
     for i in alloc:
-        sa[i] = max([0] + [b if isinstance(b, int) else solver.value(b) for b in ready(i)])
+        taken = inst.pred_taken[i] and not inst.in_i[_PRED[i]]  # its bound is then the human's busy end
+        bounds = ready(i)[1:] if taken else ready(i)
+        sa[i] = max([0] + [b if isinstance(b, int) else solver.value(b) for b in bounds])
     chosen = [k for k, b in first.items() if solver.boolean_value(b)]
     return Schedule(
         status=STATUS_OPTIMAL if res == cp_model.OPTIMAL else STATUS_FEASIBLE,
@@ -419,8 +493,9 @@ def schedule(
 
 
 def feasible_now(inst: Instance) -> np.ndarray:
-    """(20,) bool: spots whose placement could start now (chain predecessor in place, no wrong block)."""
-    return inst.in_i & np.isin(inst.state, _REDO_STATES) & inst.pred_ready
+    """(20,) bool: spots that may be assigned now: chain predecessor in place (or, with
+    pre-assignment, in the human's hand), no wrong block."""
+    return inst.in_i & np.isin(inst.state, _REDO_STATES) & (inst.pred_ready | inst.pred_taken)
 
 
 def _place_action(inst: Instance, i: int) -> int:
@@ -461,6 +536,11 @@ def plan_from_schedule(inst: Instance, sch: Schedule, alloc_status: str, retries
         action = task.R_RETURN if kind == "correct" else _place_action(inst, spot)
     else:
         action, spot = task.R_NONE, -1
+    if inst.rules.assign_when == "needed" and sch.first_robot:
+        # Tell the human now only what it must start before the robot can tell it again,
+        # i.e. before the robot's first action ends (the rest waits for the next decision).
+        first_end = sch.end[spot] if kind == "place" else sch.corr_end[spot]
+        assign &= sch.start < first_end + int(round(inst.rules.assign_lag_s * scale))
     if action == task.R_NONE:
         status, makespan = STATUS_IDLE, float("nan")
     else:
@@ -488,7 +568,7 @@ def schedule_key(inst: Instance, q: np.ndarray) -> bytes:
     adaptive cell at P_error 0.8; benchmarks/README.md).
     """
     used = inst.in_i | inst.corr
-    parts = (np.asarray(q, np.int8), inst.in_i, inst.corr, inst.human_busy, inst.startable,
+    parts = (np.asarray(q, np.int8), inst.in_i, inst.corr, inst.human_busy, inst.startable, inst.pred_taken,
              np.asarray(inst.state, np.int8), np.where(used, inst.dh, 0), np.where(used, inst.dr, 0),
              np.asarray([inst.busy_end], np.int64))
     return b"".join(np.ascontiguousarray(x).tobytes() for x in parts)
@@ -506,7 +586,7 @@ def cache_key(d: Decision, scale: int) -> bytes:
         np.asarray([np.rint(max(0.0, float(d.human_remaining)) * scale)], dtype=np.int64),
     ]
     floats = np.asarray([_canon(x) for x in (d.p_f, d.p_e, d.c_f, d.c_v, d.c_e)], dtype=np.float64)
-    return b"".join(a.tobytes() for a in ints) + floats.tobytes()
+    return b"".join(a.tobytes() for a in ints) + floats.tobytes() + (d.rules or DEFAULT_RULES).key()
 
 
 class Planner:

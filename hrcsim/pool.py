@@ -153,6 +153,7 @@ class DecisionPool:
         self.t_h = t_h.astype(float)
         self.t_r = t_r.astype(float)
         self.c_f, self.c_v, self.c_e = planner_mod.costs(planner_cfg, float(t_h.max()), float(t_r.max()))
+        self.rules = planner_mod.rules_from_config(planner_cfg, bool(getattr(scenario, "release_on_selection", False)))
 
     def decision(self, view, i: int, p_f: float, p_e: float) -> planner_mod.Decision:
         busy = np.zeros(task.N_SPOTS, np.int32)
@@ -172,6 +173,7 @@ class DecisionPool:
             c_f=self.c_f,
             c_v=self.c_v,
             c_e=self.c_e,
+            rules=self.rules,
         )
 
     def plan(self, ds: list[planner_mod.Decision]) -> tuple[list[planner_mod.Plan], np.ndarray]:

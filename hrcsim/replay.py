@@ -27,6 +27,7 @@ import pandas as pd
 
 from hrcsim.oep import oep
 from hrcsim.study_data import StudyFrames, load_study
+from hrcsim.estimator import follow_class, follow_observed
 from hrcsim.task import F_ASSIGN, F_FOLLOW, F_OTHER
 
 # ---------------------------------------------------------------------------
@@ -400,6 +401,9 @@ def _classify_step(p: _Pending, batch: list[tuple[int, str]], cancelled: set, ru
                     codes.append(F_OTHER)
     else:
         for i, kind in done:
+            # The study robot's own bookkeeping: its pending lists already hold this step's
+            # assignments (so a new assignment counts by itself, as follow_observed says), and a
+            # cancelled one is gone from them before the step is read.
             if not (snapshot or to_robot or wrong):
                 continue
             if kind == H_FOLLOW and snapshot:
@@ -419,6 +423,13 @@ def _classify_step(p: _Pending, batch: list[tuple[int, str]], cancelled: set, ru
     if done:
         p.snapshot = p.to_human
     return codes
+
+
+def _follow_code(kind: str) -> int:
+    """The following class of a logged human event (0: none), by the rule the engine uses."""
+    if kind not in DONE_TYPES:
+        return 0
+    return int(follow_class(kind == H_FOLLOW, kind in (H_ASSIGN, H_WRONG_ASSIGN)))
 
 
 def _row_of(times: np.ndarray, t: float, lag: float) -> int:
@@ -528,12 +539,9 @@ def build_steps(s: Session, rules: ReplayRules = DEFAULT_RULES) -> list[Step]:
             cls = book.human(kind, s.human_dist[i])
             if cls is not None:
                 steps[row].error.append(cls)
-            if kind == H_FOLLOW:
-                steps[row].follow.append(F_FOLLOW)
-            elif kind in (H_ASSIGN, H_WRONG_ASSIGN):
-                steps[row].follow.append(F_ASSIGN)
-            elif kind in DONE_TYPES and pending_before:
-                steps[row].follow.append(F_OTHER)
+            code = _follow_code(kind)
+            if code and follow_observed(code, bool(pending_before)):
+                steps[row].follow.append(code)
             elif kind == H_CANCEL and _cancel_code(rules) is not None:
                 steps[row].follow.append(_cancel_code(rules))
     return [steps[k] for k in range(n_rows) if steps[k].follow or steps[k].error]

@@ -103,6 +103,7 @@ def engine_key(cfg) -> str:
 
     human = {k: v for k, v in plain(cfg.human).items() if k not in PER_EPISODE_HUMAN_KEYS}
     parts = {k: plain(getattr(cfg, k)) for k in ("scenario", "robot", "estimator", "episode", "dynamics")}
+    parts["assumed_human_speed"] = float(cfg.planner.assumed_human_speed)  # scenario.robot_time_ratio
     return json.dumps({**parts, "human": human}, sort_keys=True, default=str)
 
 
@@ -116,11 +117,11 @@ def build(cfg):
     enable_compile_cache()
     key = engine_key(cfg)
     if key not in _ENGINES:
-        scen = scenario.build(cfg.scenario, cfg.robot)
+        scen = scenario.build(cfg.scenario, cfg.robot, float(cfg.planner.assumed_human_speed))
         dyn = dynamics.make(cfg.dynamics, scen, cfg.human, cfg.robot)
         if len(_ENGINES) >= ENGINES_KEPT:
             _ENGINES.pop(next(iter(_ENGINES)))
-        _ENGINES[key] = (scen, engine.Engine(scen, cfg.human, cfg.estimator, cfg.episode, dyn))
+        _ENGINES[key] = (scen, engine.Engine(scen, cfg.human, cfg.estimator, cfg.episode, dyn, cfg.robot))
     scen, eng = _ENGINES[key]
     pool = DecisionPool(cfg.solver, cfg.planner, scen)
     return scen, eng, pool

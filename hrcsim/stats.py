@@ -38,3 +38,20 @@ def summary(df: pd.DataFrame, columns=("n_human_errors", "n_assigned_to_human", 
         m, lo, hi, n = mean_ci(df[c])
         rows.append({"metric": c, "mean": m, "ci_low": lo, "ci_high": hi, "n": n})
     return pd.DataFrame(rows)
+
+
+def resampled_mean_interval(x, k: int, n_resamples: int, rng, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Percentile interval of the mean of ``k`` values drawn with replacement from the finite values of x.
+
+    Where the mean of ``k`` episodes like these would fall with probability ``confidence``: the
+    spread a study of ``k`` runs per cell would show. ``rng`` is a numpy Generator (fix its seed
+    for a reproducible interval). (nan, nan) when x has no finite value.
+    """
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0 or k < 1:
+        return (np.nan, np.nan)
+    means = x[rng.integers(0, len(x), size=(int(n_resamples), int(k)))].mean(axis=1)
+    a = (1 - confidence) / 2
+    lo, hi = np.quantile(means, [a, 1 - a])
+    return (float(lo), float(hi))

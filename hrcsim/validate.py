@@ -18,6 +18,42 @@ DYNAMICS = ("event", "mjx")
 ROBOT_DURATIONS = ("nominal", "measured")
 MAX_CONTROL_PERIOD_S = 0.2  # mjx: the human servo constant (0.2 s); coarser periods skip the 5 cm arrival band
 MAX_ROBOT_SPEED_MPS = 1.0  # mjx: the robot base's per-axis ctrlrange in the scene
+HUMAN_POLICIES = ("spec", "sim2022")
+WRONG_ASSIGN_CLASSES = ("assign", "other")
+ERROR_OBSERVED_AT = ("placement", "selection")
+KEEP_STARTABLE = ("no_correction", "always")
+ROBOT_SWITCH = ("cv", "tr_pf")
+
+
+def _check_sim2022(e: list, s) -> None:
+    """The 2022 world's geometry: four stand points per agent, positive speeds, a full pattern."""
+    g = s.sim2022
+    for key in ("human_table_px", "robot_table_px"):
+        v = list(getattr(g, key))
+        if len(v) != 2 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
+            e.append(f"scenario.sim2022.{key}={v!r}: must be an [x, y] point in pixels")
+    for key in ("human_ws_px", "robot_ws_px"):
+        v = [list(p) for p in getattr(g, key)]
+        if len(v) != task.N_WORKSPACES or any(len(p) != 2 for p in v):
+            e.append(f"scenario.sim2022.{key}={v!r}: must be {task.N_WORKSPACES} [x, y] points, W1..W4")
+    for key in ("human_px_per_s", "robot_px_per_s", "m_per_px"):
+        _positive(e, f"scenario.sim2022.{key}", getattr(g, key))
+    _nonneg(e, "scenario.sim2022.robot_extra_s", g.robot_extra_s)
+    _nonneg(e, "scenario.sim2022.table_zone_px", g.table_zone_px)
+    far = list(g.human_far_ws)
+    if not all(isinstance(w, int) and 1 <= w <= task.N_WORKSPACES for w in far):
+        e.append(f"scenario.sim2022.human_far_ws={far!r}: allowed: workspace numbers 1..{task.N_WORKSPACES}")
+    cols = [list(ws) for ws in g.colors]
+    if (len(cols) != task.N_WORKSPACES or any(len(ws) != task.SPOTS_PER_WORKSPACE for ws in cols)
+            or any(c not in task.COLORS for ws in cols for c in ws)):
+        e.append(f"scenario.sim2022.colors={cols!r}: must be {task.N_WORKSPACES} lists of "
+                 f"{task.SPOTS_PER_WORKSPACE} colors from {list(task.COLORS)}")
+    elif isinstance(s.human_stock, int):
+        for c in task.COLORS:
+            k = sum(ws.count(c) for ws in cols)
+            have = s.human_stock + (0 if s.shared_stock else s.robot_stock)
+            if have < k:
+                e.append(f"scenario.human_stock={s.human_stock!r}: the pattern needs {k} {c} blocks")
 
 
 class ConfigError(ValueError):
@@ -64,12 +100,18 @@ def check(cfg) -> None:
     _prob(e, "human.drift.p_error", h.drift.p_error, allow_none=True)
 
     s = cfg.scenario
+    world = getattr(s, "name", "kitting")
+    if world not in scenario_mod.WORLDS:
+        e.append(f"scenario.name={world!r}: allowed: {list(scenario_mod.WORLDS)}")
     try:
         patterns = scenario_mod.load_patterns(s.patterns_file)
     except (OSError, ValueError, KeyError) as exc:
         e.append(f"scenario.patterns_file={s.patterns_file!r}: cannot be read as a patterns file ({exc})")
         patterns = {}
-    if patterns and s.pattern not in patterns:
+    if world == "sim2022":
+        _check_sim2022(e, s)
+        patterns = {}  # the 2022 world has its own fixed pattern
+    elif patterns and s.pattern not in patterns:
         e.append(f"scenario.pattern={s.pattern!r}: unknown pattern; allowed: {sorted(patterns)}")
     for k, v in dict(s.human_trip_m).items():
         _positive(e, f"scenario.human_trip_m.{k}", v)
@@ -78,6 +120,8 @@ def check(cfg) -> None:
     _nonneg(e, "scenario.d_handle_m", s.d_handle_m)
     _int_at_least(e, "scenario.human_stock", s.human_stock, 0)
     _int_at_least(e, "scenario.robot_stock", s.robot_stock, 0)
+    if getattr(s, "robot_time_ratio", None) is not None:
+        _positive(e, "scenario.robot_time_ratio", s.robot_time_ratio)
     if patterns and s.pattern in patterns and isinstance(s.human_stock, int) and isinstance(s.robot_stock, int):
         need = {c: patterns[s.pattern].count(c) for c in task.COLORS}
         for c, k in need.items():
@@ -86,6 +130,9 @@ def check(cfg) -> None:
                     f"scenario.human_stock + scenario.robot_stock = {s.human_stock + s.robot_stock}: "
                     f"pattern {s.pattern} needs {k} {c} blocks; the task cannot be completed"
                 )
+
+    if h.policy not in HUMAN_POLICIES:
+        e.append(f"human.policy={h.policy!r}: allowed: {list(HUMAN_POLICIES)}")
 
     r = cfg.robot
     if r.durations not in ROBOT_DURATIONS:
@@ -107,6 +154,10 @@ def check(cfg) -> None:
     if not (isinstance(est.eps, (int, float)) and 0 < est.eps < 1):
         e.append(f"estimator.eps={est.eps!r}: must be in (0, 1)")
     _positive(e, "estimator.sn_scale", est.sn_scale)
+    if est.wrong_assign_class not in WRONG_ASSIGN_CLASSES:
+        e.append(f"estimator.wrong_assign_class={est.wrong_assign_class!r}: allowed: {list(WRONG_ASSIGN_CLASSES)}")
+    if est.error_observed_at not in ERROR_OBSERVED_AT:
+        e.append(f"estimator.error_observed_at={est.error_observed_at!r}: allowed: {list(ERROR_OBSERVED_AT)}")
 
     p = cfg.planner
     if p.name not in PLANNERS:
@@ -116,6 +167,10 @@ def check(cfg) -> None:
     _positive(e, "planner.assumed_human_speed", p.assumed_human_speed)
     _nonneg(e, "planner.cf_factor", p.cf_factor)
     _nonneg(e, "planner.ce_factor", p.ce_factor)
+    if p.keep_startable not in KEEP_STARTABLE:
+        e.append(f"planner.keep_startable={p.keep_startable!r}: allowed: {list(KEEP_STARTABLE)}")
+    if p.robot_switch not in ROBOT_SWITCH:
+        e.append(f"planner.robot_switch={p.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
 
     sv = cfg.solver
     _positive(e, "solver.time_limit_s", sv.time_limit_s)

@@ -459,3 +459,91 @@ def test_many_long_sequences_stay_finite_and_normalised(cfg):
     for k in (ALL_FOLLOW, ALL_WRONG, ALT_ERROR):
         rows = np.asarray(b.b_e if k == ALT_ERROR or k == ALL_WRONG else b.b_f)[kinds == k]
         np.testing.assert_array_equal(rows, np.broadcast_to(rows[0], rows.shape))
+
+
+# ---------------------------------------------------------------------------
+# What counts as a following observation: one rule for the engine and the replay (SPEC §5).
+
+
+def _engine_observations(seq):
+    """(class, observed) of each crafted (spot states, action) through the engine's rule."""
+    import jax.numpy as jnp
+
+    from conftest import compose_cfg
+    from hrcsim import population, simulate, task as T
+
+    cfg = compose_cfg("dynamics=event", "solver.processes=1")
+    _, eng, pool = simulate.build(cfg)
+    pool.close()
+    table = population.episodes([population.cell_from_config(cfg.human, cfg.planner)], 1)
+    ep_one = population.params(table, np.arange(1), 0)
+    s0 = eng.init(ep_one._replace(dyn=jnp.zeros((1, 5), jnp.float32)))
+    out = []
+    for states, act in seq:
+        s = jax.tree_util.tree_map(lambda x: x[0], s0)
+        st = np.full(T.N_SPOTS, T.INITIAL, np.int32)
+        for spot, code in states.items():
+            st[spot] = code
+        s = s._replace(spot_state=jnp.asarray(st))
+        cls, seen = eng.follow_observation(s, jnp.int32(act), jnp.bool_(False), jnp.bool_(True), jnp.bool_(True))
+        out.append(int(cls) if bool(seen) else 0)
+    return out
+
+
+def _replay_observations(rules):
+    """The same crafted sequence as a logged session, through the replay's rule."""
+    from hrcsim import replay as R
+
+    # Robot decisions (estimate rows) at 0, 10, 20, 30, 40 s; human events between them.
+    est_t = np.array([0.0, 10.0, 20.0, 30.0, 40.0])
+    human = [(1.0, R.H_ASSIGN), (11.0, R.H_SELF), (31.0, R.H_FOLLOW), (35.0, R.H_SELF)]
+    robot = [(12.0, R.R_DO_ASSIGNED), (21.0, R.R_ASSIGN_HUMAN)]
+    s = R.Session(
+        id=0, task=1, pattern="B", first_commit_date="2023-07-01", interview_code="",
+        est_t=est_t, est_t_norm=est_t / 40, est_p_f=np.zeros(5), est_p_e=np.zeros(5),
+        est_repeat=np.zeros(5, int),
+        human_t=np.array([t for t, _ in human]), human_type=[k for _, k in human],
+        human_dist=np.full(len(human), 7.0),
+        robot_t=np.array([t for t, _ in robot]), robot_end=np.array([t + 5 for t, _ in robot]),
+        robot_type=[k for _, k in robot], robot_color=["green"] * len(robot),
+        belief_t=np.zeros(0), belief_prob=np.zeros((0, 6)),
+    )
+    return [c for step in R.build_steps(s, rules) for c in step.follow]
+
+
+@pytest.mark.parametrize("apply_at", ["robot_step", "event_time"])
+def test_engine_and_replay_learn_from_the_same_actions(apply_at):
+    """First action an assignment to the robot with nothing pending (counted: it is itself pending);
+    an own move while only the human's own assignment to the robot is pending (counted, leading);
+    a follow (counted); an own move with nothing pending (not counted)."""
+    import dataclasses
+
+    from hrcsim import replay as R, task as T
+
+    seq = [
+        ({}, T.H_ASSIGN),
+        ({0: T.ASSIGNED_ROBOT_CORRECT}, T.H_DO),
+        ({5: T.ASSIGNED_HUMAN}, T.H_DO_ASSIGNED),
+        ({}, T.H_DO),
+    ]
+    engine_codes = [c for c in _engine_observations(seq) if c]
+    replay_codes = _replay_observations(dataclasses.replace(R.DEFAULT_RULES, apply_at=apply_at))
+    assert engine_codes == [T.F_ASSIGN, T.F_OTHER, T.F_FOLLOW]
+    assert replay_codes == engine_codes
+    # The same observations give the same belief in both.
+    params = est.make_params(EstimatorConfig())
+    b = est.init_belief(params, 3)
+    for c in engine_codes:
+        b = est.update_follow(params, b, c, True)
+    assert float(est.means(params, b)[0]) < float(est.means(params, est.init_belief(params, 3))[0])
+
+
+def test_follow_observed_rule():
+    got = {(c, p): bool(est.follow_observed(c, p)) for c in (0, F_ASSIGN, F_FOLLOW, F_OTHER) for p in (False, True)}
+    assert got[(F_ASSIGN, False)] and got[(F_ASSIGN, True)]
+    assert not got[(F_OTHER, False)] and got[(F_OTHER, True)]
+    assert not got[(0, True)] and not got[(0, False)]
+    # A wrong-color assignment coded as "other" (the 2022 code) counts only while something is pending.
+    cls = est.follow_class(False, True, True, F_OTHER)
+    assert cls == F_OTHER and not est.follow_observed(cls, False)
+    assert est.follow_class(False, True, True, F_ASSIGN) == F_ASSIGN

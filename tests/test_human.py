@@ -19,7 +19,7 @@ POLY = (0.3636, -1.356, 0.9982)
 def consts(**kw):
     base = dict(
         p_reject=0.0, p_self_correct=0.0, close_weight=2.0, far_weight=2.0, assign_poly=POLY,
-        human_far=HUMAN_FAR, colors=COLORS,
+        spot_far=HUMAN_FAR[COLORS], colors=COLORS,
     )
     base.update(kw)
     return human.HumanConstants(**base)

@@ -129,7 +129,8 @@ def brute_force_allocation(d):
         if any(q[j] == 1 and not d.human_can[j] for j in idx):
             continue
         uu = [j for j in idx if u[j]]
-        if uu and sum(q[j] for j in uu) > len(uu) - 1:
+        # SPEC §6: the robot keeps one startable subtask only while no wrong block awaits correction.
+        if uu and not corr.any() and sum(q[j] for j in uu) > len(uu) - 1:
             continue
         z = max(sum(ch[j] * q[j] for j in idx), sum(cr[j] * (1 - q[j]) for j in idx) + corr_load)
         h = sum(th[j] * q[j] for j in idx)
@@ -159,7 +160,7 @@ def test_allocation_matches_brute_force(scen, seed):
     assert int((th[idx] * qi).sum()) == h_best
     assert np.all(q[~d.robot_can & in_i] == P.Q_HUMAN)
     assert np.all(q[~d.human_can & in_i] == P.Q_ROBOT)
-    if u.any():
+    if u.any() and not spec_sets(d)[2].any():
         assert (q[u] == P.Q_ROBOT).any()
 
 
@@ -205,8 +206,8 @@ def check_schedule(d, q, sch):
             assert sch.alloc_start[j] <= sch.start[j]
             if p >= 0 and in_i[p]:
                 assert sch.alloc_start[j] >= sch.end[p]
-            if p >= 0 and hb[p]:
-                assert sch.alloc_start[j] >= busy_end
+            if p >= 0 and hb[p] and st[p] != task.MISPLACED and not corr[j]:  # pre-assignment (SPEC §6)
+                assert sch.alloc_start[j] == 0
             if corr[j]:
                 assert sch.alloc_start[j] >= sch.corr_end[j]
     for j in range(task.N_SPOTS):
@@ -303,7 +304,9 @@ def check_plan(d, plan):
         p = PRED[j]
         assert in_i[j] and d.human_can[j]
         assert st[j] in (task.INITIAL, task.ASSIGNED_ROBOT_CORRECT), "R2 only where not already the human's"
-        assert p < 0 or (st[p] == task.PLACED_CORRECT and not hb[p]), "R2 only on a spot feasible now"
+        # Feasible now, or (pre-assignment) its predecessor is in the human's hand.
+        in_hand = p >= 0 and hb[p] and st[p] != task.MISPLACED
+        assert p < 0 or in_hand or (st[p] == task.PLACED_CORRECT and not hb[p]), "R2 only on a spot feasible now"
     if plan.action == task.R_NONE:
         assert plan.spot == -1
         assert not corr.any() and not u.any(), "the robot waits only when it cannot start anything"
@@ -601,3 +604,80 @@ def test_schedule_key_ignores_beliefs_but_not_the_human_remaining(scen):
     later = P.prepare(dataclasses.replace(d, human_remaining=d.human_remaining + 1.0), SCALE)
     assert P.schedule_key(inst, q) == P.schedule_key(other, q)
     assert P.schedule_key(inst, q) != P.schedule_key(later, q)
+
+
+# ---------------------------------------------------------------------------
+# The world rules of SPEC §6 as amended: keep-one only without a pending correction; pre-assignment.
+
+
+def _crafted(scen, state=None, busy_spot=-1, remaining=0.0, **rules):
+    """A decision where the human is cheap and the robot dear: the allocation gives the human
+    everything it may."""
+    st = np.full(task.N_SPOTS, task.INITIAL) if state is None else np.asarray(state)
+    busy = np.zeros(task.N_SPOTS, dtype=int)
+    if busy_spot >= 0:
+        busy[busy_spot] = task.BUSY_HUMAN
+    t_h, t_r = scen.human_spot_time(1.2), scen.robot_spot_plan()
+    c_f, c_v, c_e = P.costs(PlannerConfig(), t_h.max(), t_r.max())
+    return P.Decision(state=st, busy=busy, human_remaining=remaining, t_h=t_h, t_r=t_r,
+                      robot_can=np.ones(task.N_SPOTS, bool), human_can=np.ones(task.N_SPOTS, bool),
+                      p_f=1.0, p_e=1.0, c_f=c_f, c_v=c_v, c_e=c_e, rules=P.Rules(**rules))
+
+
+def _planner():
+    return P.Planner(SolverConfig(cache=False))
+
+
+def test_robot_keeps_a_startable_subtask_when_no_correction_is_pending(scen):
+    d = _crafted(scen)
+    q = P.allocate(d, SCALE)
+    heads = [0, 5, 10, 15]  # U: the first spot of every workspace
+    assert (q[heads] == P.Q_ROBOT).sum() == 1, q
+    assert (q[[i for i in range(task.N_SPOTS) if i not in heads]] == P.Q_HUMAN).all()
+    plan = _planner().plan(d)
+    assert plan.action == task.R_DO and plan.spot in heads and q[plan.spot] == P.Q_ROBOT
+
+
+def test_a_pending_correction_lifts_the_keep_one_rule(scen):
+    st = np.full(task.N_SPOTS, task.INITIAL)
+    st[0] = task.MISPLACED  # a wrong block awaits its correction
+    q = P.allocate(_crafted(scen, st), SCALE)
+    assert (q[q >= 0] == P.Q_HUMAN).all(), "with a correction pending the robot need not keep a subtask"
+    plan = _planner().plan(_crafted(scen, st))
+    assert plan.action == task.R_RETURN and plan.spot == 0
+    # The earlier rule, kept as an option: the robot keeps one startable subtask regardless.
+    q_always = P.allocate(_crafted(scen, st, keep_startable="always"), SCALE)
+    assert (q_always[[5, 10, 15]] == P.Q_ROBOT).sum() == 1
+
+
+def test_the_robot_assigns_the_successor_of_a_spot_in_the_humans_hand(scen):
+    # The human is placing spot 5 (block in hand); spot 6 is next in its chain.
+    d = _crafted(scen, busy_spot=5, remaining=4.0)
+    plan = _planner().plan(d)
+    assert plan.assign[6], "pre-assignment: the next spot of the chain is told now"
+    plan_off = _planner().plan(_crafted(scen, busy_spot=5, remaining=4.0, preassign=False))
+    assert not plan_off.assign[6]
+    assert plan.assign[[0, 10, 15]].sum() == plan_off.assign[[0, 10, 15]].sum()
+    # A spot whose predecessor the human is emptying (removing a wrong block) is not pre-assigned.
+    st = np.full(task.N_SPOTS, task.INITIAL)
+    st[5] = task.MISPLACED
+    assert not _planner().plan(_crafted(scen, st, busy_spot=5, remaining=4.0)).assign[6]
+
+
+def test_rules_are_part_of_the_cache_key(scen):
+    a = P.cache_key(_crafted(scen), SCALE)
+    b = P.cache_key(_crafted(scen, keep_startable="always"), SCALE)
+    c = P.cache_key(_crafted(scen, robot_switch="tr_pf"), SCALE)
+    assert len({a, b, c}) == 3
+
+
+def test_reference_robot_switch_term(scen):
+    """robot_switch=tr_pf: a spot assigned to the human costs the robot t_r (1 + p_f), not t_r + c_v."""
+    st = np.full(task.N_SPOTS, task.INITIAL)
+    st[0] = task.ASSIGNED_HUMAN
+    d = dataclasses.replace(_crafted(scen, st, robot_switch="tr_pf"), p_f=0.5, p_e=0.0)
+    inst = P.prepare(d, SCALE)
+    _, cr, _ = P.allocation_costs(inst, SCALE)
+    assert cr[0] == round(inst.dr[0] * 1.5) and cr[1] == inst.dr[1]
+    inst_cv = P.prepare(dataclasses.replace(d, rules=P.Rules()), SCALE)
+    assert P.allocation_costs(inst_cv, SCALE)[1][0] == round(inst.dr[0] + SCALE * d.c_v)

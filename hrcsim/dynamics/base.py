@@ -20,7 +20,8 @@ class Dynamics(Protocol):
     def episode_data(self, speed) -> "np.ndarray":
         """(B, K) per-episode data computed on the host before the rounds (e.g. trip times)."""
 
-    def human_duration(self, dyn: jax.Array, speed: jax.Array, act: jax.Array, color: jax.Array, key: jax.Array) -> jax.Array:
+    def human_duration(self, dyn: jax.Array, speed: jax.Array, act: jax.Array, spot: jax.Array, color: jax.Array,
+                       key: jax.Array) -> jax.Array:
         """Seconds from the human's decision to the end of its action (placement or tablet)."""
 
     def human_lag(self, dyn: jax.Array, act: jax.Array) -> jax.Array:
@@ -30,7 +31,7 @@ class Dynamics(Protocol):
         """(duration, start, end of the red light around the manipulation at SA, start, end of
         the other pass through the zone in the action; inf if none), offsets from the action's start."""
 
-    def human_travel(self, act: jax.Array, color: jax.Array) -> jax.Array:
+    def human_travel(self, act: jax.Array, spot: jax.Array, color: jax.Array) -> jax.Array:
         """Metres the human walks for an action."""
 
     def robot_travel(self, act: jax.Array, spot: jax.Array) -> jax.Array:

@@ -17,6 +17,13 @@ scaled by a random factor (mean 1, that relative sd, floored at
   event and mjx tables consistent (docs/model.md).
 * ``nominal``: the planner's nominal times exactly, the light on only during
   the robot's SA dwell.
+
+In the 2022 simulation world (``scenario.name=sim2022``) the robot's home is
+its table and the human's is its own table beside it: the human cannot get
+back to its table while the busy robot is near its own (the table
+exclusion, SPEC §11.2). The same red-light intervals carry that rule: the
+robot is near its table for ``scenario.robot_zone_s`` at the start and at
+the end of each trip (no dwell there), with nominal times otherwise.
 """
 
 from __future__ import annotations
@@ -40,11 +47,16 @@ class EventDynamics:
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg, room=None):
         """``room``: the compiled room (``room.load()``), loaded here for room kinematics if not given."""
         self.human_trip = jnp.asarray(scenario.human_trip_m, jnp.float32)
-        self.robot_trip = jnp.asarray(scenario.robot_trip_m, jnp.float32)
+        self.human_trip_sc = jnp.asarray(scenario.human_trip_sc, jnp.float32)
         self.d_handle = float(scenario.d_handle_m)
         self.colors = jnp.asarray(scenario.colors)
-        self.robot_exec = jnp.asarray(scenario.robot_exec_s, jnp.float32)
+        self.robot_exec = jnp.asarray(scenario.robot_exec_spot, jnp.float32)
         self.robot_return = jnp.asarray(scenario.robot_return_exec_s, jnp.float32)
+        self.robot_trip_spot = jnp.asarray(scenario.robot_trip_spot_m, jnp.float32)
+        self.robot_return_trip = jnp.asarray(scenario.robot_return_trip_m, jnp.float32)
+        self.world = scenario.world
+        factor = scenario.human_exec_factor
+        self.human_factor = None if factor is None else jnp.asarray(factor, jnp.float32)
         self.assign_time = float(human_cfg.assign_time_s)
         self.reject_time = float(human_cfg.reject_time_s)
         self.sa_dwell = float(robot_cfg.sa_dwell_s)
@@ -55,7 +67,12 @@ class EventDynamics:
         # Seconds the busy robot is in its red-light zone when driving off / arriving (room kinematics).
         self.zone_leave_s = self.zone_approach_s = 0.0
         self.human_tau = self.human_cap_mps = 0.0
-        if self.kinematics == "room":
+        self.table_zone = None
+        if scenario.robot_zone_s is not None and not self.physical:  # sim2022: the table exclusion, nominal motion
+            self.table_zone = jnp.asarray(scenario.robot_zone_s, jnp.float32)
+            self.sa_dwell = 0.0
+            self.kinematics = "nominal"  # the 2022 world has no servo transients
+        elif self.kinematics == "room":
             room = room_lib.load() if room is None else room
             self.human_tau = float(room.tau[room_lib.HUMAN])
             self.human_cap_mps = float(room.ctrl_max[room_lib.HUMAN])
@@ -81,9 +98,11 @@ class EventDynamics:
             lag = 2.0 * kinematics.leg_lag(np.minimum(v, self.human_cap_mps), self.human_tau).astype(np.float32)
         return np.concatenate([trips, lag[:, None]], axis=1)
 
-    def human_duration(self, dyn, speed, act, color, key):
+    def human_duration(self, dyn, speed, act, spot, color, key):
         c = jnp.maximum(color, 0)
-        walk = dyn[c] + self.d_handle / speed
+        walk = self.human_trip_sc[jnp.maximum(spot, 0), c] / speed + self.d_handle / speed
+        if self.human_factor is not None:  # sim2022 as_run: the 2022 code's leg times
+            walk = walk * self.human_factor[jnp.maximum(spot, 0)]
         d = jnp.select(
             [act == task.H_ASSIGN, act == task.H_REJECT],
             [jnp.float32(self.assign_time), jnp.float32(self.reject_time)],
@@ -98,10 +117,14 @@ class EventDynamics:
 
     def robot_timing(self, act, spot, key):
         s = jnp.maximum(spot, 0)
-        d = jnp.where(act == task.R_RETURN, self.robot_return[s], self.robot_exec[self.colors[s]])
+        d = jnp.where(act == task.R_RETURN, self.robot_return[s], self.robot_exec[s])
         d = self._noisy(d, key)
-        dwell = jnp.minimum(self.sa_dwell, d)
         ret = act == task.R_RETURN
+        if self.table_zone is not None:
+            # Near its table when leaving and when coming back: the human cannot reach its own then.
+            z = jnp.minimum(self.table_zone[s], 0.5 * d)
+            return d, d - z, d, jnp.float32(0.0), z
+        dwell = jnp.minimum(self.sa_dwell, d)
         # The manipulation at SA: placing at the end, returning at the start; the light is on
         # from entering the zone to the end of a placement, from the start to leaving it for a return.
         sa_start = jnp.where(ret, 0.0, jnp.maximum(d - dwell - self.zone_approach_s, 0.0))
@@ -114,12 +137,11 @@ class EventDynamics:
             pass_start = pass_end = jnp.float32(jnp.inf)
         return d, sa_start, sa_end, pass_start, pass_end
 
-    def human_travel(self, act, color):
+    def human_travel(self, act, spot, color):
         physical = task.human_walks(act)
-        return jnp.where(physical, self.human_trip[jnp.maximum(color, 0)], 0.0)
+        return jnp.where(physical, self.human_trip_sc[jnp.maximum(spot, 0), jnp.maximum(color, 0)], 0.0)
 
     def robot_travel(self, act, spot):
         s = jnp.maximum(spot, 0)
-        # A returned block goes to the conveyor, beside the robot's near table.
-        near = self.robot_trip.min()
-        return jnp.where(act == task.R_NONE, 0.0, jnp.where(act == task.R_RETURN, near, self.robot_trip[self.colors[s]]))
+        trip = jnp.where(act == task.R_RETURN, self.robot_return_trip[s], self.robot_trip_spot[s])
+        return jnp.where(act == task.R_NONE, 0.0, trip)

@@ -13,6 +13,19 @@ control periods, so all of an episode's events fall on one time grid.
 This module gives the engine the static pieces (model, legs, tables by
 color, dwell lengths in periods) and the per-step physics; the phase logic
 (what an agent does next) lives in ``hrcsim.engine``.
+
+Two worlds (``scenario.name``), two scenes. The kitting room
+(``room.xml``): home is the shared area SA, the human fetches from HT1/HT2
+and the robot from RT1/RT2 by the block's color, a returned block goes to the
+conveyor, and the red light is on while the busy robot is within
+``dynamics.red_light_zone_m`` of its SA stand. The 2022 simulation world
+(``sim2022.xml``, SPEC §11.2): home is each agent's table T, every trip goes
+to the stand point of the spot's workspace W1..W4 (placing and returning a
+wrong block alike), the robot drives at ``scenario.robot_speed_mps`` and
+dwells at the workspace for what its action time leaves (no SA dwell), and
+the same rule becomes the table exclusion: the human cannot arrive at T
+while the busy robot is within ``scenario.table_zone_m`` of its own T. The
+engine's phase names (SA, table) read home and place there.
 """
 
 from __future__ import annotations
@@ -30,6 +43,7 @@ from hrcsim.dynamics.event import EventDynamics
 HUMAN_TABLE_INDEX = {"HT1": 0, "HT2": 1}
 ROBOT_PLACE_INDEX = {"RT1": 0, "RT2": 1, "conveyor": 2}
 OUTBOUND, BACK = 0, 1  # leg index of a round trip (SA -> place, place -> SA)
+ROUND_TRIP_TOL_M = 1e-3  # sim2022: the scene's round trips must be the scenario's (pixels x m_per_px)
 
 
 class MjxDynamics(EventDynamics):
@@ -37,11 +51,24 @@ class MjxDynamics(EventDynamics):
     physical = True  # the engine steps the agents (the event backend is not physical)
 
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg):
-        room = room_lib.load()
+        self.world = str(scenario.world)
+        room = room_lib.load_world(self.world)
         super().__init__(scenario, human_cfg, robot_cfg, dynamics_cfg, room=room)
         self.period = float(dynamics_cfg.control_period_s)
-        self.robot_speed = float(dynamics_cfg.robot_speed_mps)
-        self.zone = float(dynamics_cfg.red_light_zone_m)
+        self.sim2022 = self.world == "sim2022"
+        if self.sim2022:
+            # The world's own robot and table exclusion; no dwell at home (it is the robot's table).
+            self.robot_speed = float(scenario.robot_speed_mps)
+            self.zone = float(scenario.table_zone_m)
+            self.sa_dwell = 0.0
+            _check_sim2022_scene(room, scenario)
+        else:
+            self.robot_speed = float(dynamics_cfg.robot_speed_mps)
+            self.zone = float(dynamics_cfg.red_light_zone_m)
+        if self.robot_speed > float(room.ctrl_max[room_lib.ROBOT]) * (1 + 1e-6):
+            raise ValueError(
+                f"robot speed {self.robot_speed:g} m/s is above the scene's per-axis robot bound "
+                f"{float(room.ctrl_max[room_lib.ROBOT]):g} m/s ({self.world})")
         # Physics operations per burst of the engine's loop (speed only: results do not depend on it).
         self.steps_per_iteration = int(dynamics_cfg.steps_per_iteration)
         # The model step is the control period: one control per mjx.step.
@@ -59,28 +86,73 @@ class MjxDynamics(EventDynamics):
         self.ctrl_adr = jnp.asarray(room.ctrl_adr)
         self.radius = jnp.asarray(room.radius, jnp.float32)
         self.ctrl_max = np.asarray(room.ctrl_max, np.float32)
-        self.robot_sa = jnp.asarray(room.stand(room_lib.ROBOT, room_lib.SA), jnp.float32)
+        # The robot's home stand (SA; sim2022: its table T), the centre of its red-light zone.
+        self.robot_sa = jnp.asarray(room.home_stand(room_lib.ROBOT), jnp.float32)
 
-        # Where each color is fetched from: human table (HT1/HT2), robot table (RT1/RT2).
-        self.human_place = jnp.asarray(
-            np.where(np.asarray(scenario.human_far), HUMAN_TABLE_INDEX["HT2"], HUMAN_TABLE_INDEX["HT1"]), jnp.int32)
-        self.robot_place = jnp.asarray(
-            np.where(np.asarray(scenario.robot_far), ROBOT_PLACE_INDEX["RT2"], ROBOT_PLACE_INDEX["RT1"]), jnp.int32)
+        if self.sim2022:
+            # Every trip goes to the spot's workspace (place index = workspace).
+            ws = jnp.arange(task.N_SPOTS, dtype=jnp.int32) // task.SPOTS_PER_WORKSPACE
+            self.human_place_spot = ws
+            self.robot_place_spot = ws
+            self.robot_return_place = ws
+        else:
+            # Where each color is fetched from: human table (HT1/HT2), robot table (RT1/RT2).
+            self.human_place = jnp.asarray(
+                np.where(np.asarray(scenario.human_far), HUMAN_TABLE_INDEX["HT2"], HUMAN_TABLE_INDEX["HT1"]),
+                jnp.int32)
+            self.robot_place = jnp.asarray(
+                np.where(np.asarray(scenario.robot_far), ROBOT_PLACE_INDEX["RT2"], ROBOT_PLACE_INDEX["RT1"]),
+                jnp.int32)
+            self.robot_place_spot = self.robot_place[self.colors]
+            self.robot_return_place = jnp.full(task.N_SPOTS, ROBOT_PLACE_INDEX["conveyor"], jnp.int32)
 
-        # The robot's simulated round trip per place (RT1, RT2, conveyor), for the dwell that
-        # keeps its nominal action time: dwell = action time - SA dwell - travel.
-        home = self._home
-        robot = jax.jit(lambda place: self.sim.round_trip(
-            home, jnp.int32(room_lib.ROBOT), place, jnp.float32(self.robot_speed)))
-        trips = [jax.device_get(robot(jnp.int32(p))) for p in range(len(ROBOT_PLACE_INDEX))]
-        self.robot_trip_s = np.array([float(t.duration_s) for t in trips])
-        self.robot_trip_m = np.array([float(t.path_length) for t in trips])
+        # The robot's simulated round trip per place (RT1, RT2, conveyor; sim2022: W1..W4), for the
+        # dwell that keeps its nominal action time: dwell = action time - SA dwell - travel.
+        n_places = len(room.places[room_lib.ROBOT])
+        if self.sim2022:
+            # No dwell at home to absorb the control grid (a kitting placement's SA dwell does):
+            # count the trip as the engine steps it, whole periods per leg, stopping in between.
+            self.robot_trip_s, self.robot_trip_m = self._robot_trip_on_grid(n_places)
+        else:
+            home = self._home
+            robot = jax.jit(lambda place: self.sim.round_trip(
+                home, jnp.int32(room_lib.ROBOT), place, jnp.float32(self.robot_speed)))
+            trips = [jax.device_get(robot(jnp.int32(p))) for p in range(n_places)]
+            self.robot_trip_s = np.array([float(t.duration_s) for t in trips])
+            self.robot_trip_m = np.array([float(t.path_length) for t in trips])
         # Tail lengths of every leg, for the controller's speed profile.
         legs, n_legs = np.asarray(self.sim.legs), np.asarray(self.sim.n_legs)
         tails = np.zeros(legs.shape[:-1], np.float32)
         for idx in np.ndindex(*legs.shape[:3]):
             tails[idx] = np.asarray(mjx_trip.tail_lengths(jnp.asarray(legs[idx]), jnp.int32(n_legs[idx])))
         self.legs, self.n_legs, self.tails = self.sim.legs, self.sim.n_legs, jnp.asarray(tails)
+
+    def _robot_trip_on_grid(self, n_places: int) -> tuple[np.ndarray, np.ndarray]:
+        """(seconds, metres) of the robot's round trip per place as the engine steps it.
+
+        Seconds: whole control periods per leg, the robot stopped on arrival,
+        the longest over a start at home and the stops left by a previous trip
+        (each leg ends up to ``ARRIVE_TOL_M`` short). Metres: from home.
+        """
+        a = room_lib.ROBOT
+        cap = jnp.float32(min(self.robot_speed, float(self.ctrl_max[a])))
+
+        @jax.jit
+        def leg(data, place, which):
+            t = mjx_trip.trip(self.mx, data, self.sim.legs[a, place, which], self.sim.n_legs[a, place, which], cap,
+                              self.params[a])
+            periods = jnp.ceil(t.duration_s / self.period - 1e-3)
+            return t.data.replace(qvel=jnp.zeros_like(t.data.qvel)), periods, t.path_length
+
+        def round_trip(data, place):
+            data, n_out, m_out = leg(data, jnp.int32(place), jnp.int32(OUTBOUND))
+            data, n_back, m_back = leg(data, jnp.int32(place), jnp.int32(BACK))
+            return data, float(n_out + n_back) * self.period, float(m_out + m_back)
+
+        starts = [self._home] + [round_trip(self._home, q)[0] for q in range(n_places)]
+        secs = np.array([max(round_trip(d, p)[1] for d in starts) for p in range(n_places)])
+        metres = np.array([round_trip(self._home, p)[2] for p in range(n_places)])
+        return secs, metres
 
     # ------------------------------------------------------------ time grid
     def ticks(self, seconds) -> jax.Array:
@@ -91,7 +163,10 @@ class MjxDynamics(EventDynamics):
         return tick.astype(jnp.float32) * jnp.float32(self.period)
 
     # ------------------------------------------------------- action set-up
-    def human_place_of(self, color):
+    def human_place_of(self, spot, color):
+        """The place index of a human action: its table by color (kitting), the spot's workspace (sim2022)."""
+        if self.sim2022:
+            return self.human_place_spot[jnp.maximum(spot, 0)]
         return self.human_place[jnp.maximum(color, 0)]
 
     def human_handle_s(self, speed, key):
@@ -99,7 +174,10 @@ class MjxDynamics(EventDynamics):
         return self._noisy(self.d_handle / speed, key)
 
     def robot_plan(self, act, spot, key):
-        """(place, action time, dwell at the table or conveyor, dwell at SA) of a robot action, in seconds.
+        """(place, action time, dwell at the place, dwell at home) of a robot action, in seconds.
+
+        Places: the kitting room's table by the spot's color, or the conveyor
+        for a return; sim2022: the spot's workspace either way (no dwell at home).
 
         The dwell away from SA is the action time less the SA dwell and the
         simulated round trip from the stand point (``robot_trip_s``), so that
@@ -112,7 +190,7 @@ class MjxDynamics(EventDynamics):
         d = super().robot_timing(act, spot, key)[0]
         s = jnp.maximum(spot, 0)
         ret = act == task.R_RETURN
-        place = jnp.where(ret, ROBOT_PLACE_INDEX["conveyor"], self.robot_place[self.colors[s]])
+        place = jnp.where(ret, self.robot_return_place[s], self.robot_place_spot[s])
         sa = jnp.minimum(self.sa_dwell, d)
         away = jnp.maximum(d - sa - jnp.asarray(self.robot_trip_s, jnp.float32)[place], 0.0)
         return place, d, away, sa
@@ -133,7 +211,7 @@ class MjxDynamics(EventDynamics):
         return mjx_trip.clearance(p[0], p[1], self.radius[0], self.radius[1])
 
     def robot_sa_distance(self, qpos):
-        """The robot's distance from its SA stand point (the light is on below ``zone``)."""
+        """The robot's distance from its home stand point (SA; sim2022: T): the light is on below ``zone``."""
         return jnp.linalg.norm(self.positions(qpos)[room_lib.ROBOT] - self.robot_sa)
 
     def zone_entry_fraction(self, r0, r1):
@@ -175,3 +253,21 @@ class MjxDynamics(EventDynamics):
         """``qvel`` with the agents in ``agent_mask`` (2,) at rest (an agent stops at its stand point)."""
         m = jnp.zeros(qvel.shape, bool).at[self.qvel_adr.reshape(-1)].set(jnp.repeat(agent_mask, 2))
         return jnp.where(m, 0.0, qvel)
+
+
+def _check_sim2022_scene(room, scenario) -> None:
+    """The scene's stand points must give the scenario's round trips (``scenario.sim2022`` geometry)."""
+    ws = np.arange(task.N_SPOTS) // task.SPOTS_PER_WORKSPACE
+    want = {
+        room_lib.HUMAN: np.asarray(scenario.human_trip_sc, float)[:, 0],
+        room_lib.ROBOT: np.asarray(scenario.robot_trip_spot_m, float),
+    }
+    for agent, trips in want.items():
+        for w, place in enumerate(room.places[agent]):
+            have = room.round_trip_m(agent, place)
+            need = float(trips[ws == w][0])
+            if abs(have - need) > ROUND_TRIP_TOL_M:
+                raise ValueError(
+                    f"dynamics=mjx with scenario=sim2022: the scene {room_lib.SIM2022_SCENE_PATH.name} gives the "
+                    f"{room_lib.AGENTS[agent]}'s round trip to {place} as {have:.3f} m, the scenario "
+                    f"(scenario.sim2022 points x m_per_px) {need:.3f} m; the scene has the default geometry only")

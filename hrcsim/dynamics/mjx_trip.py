@@ -245,25 +245,26 @@ def red_light_on(robot_pos: jax.Array, robot_sa_stand: jax.Array, zone: float = 
 class TripSim:
     """Static host side of the trip simulation: model, mjx.Model, legs and params per agent.
 
-    Places are indexed per agent in ``room.PLACES`` order (human: HT1, HT2;
-    robot: RT1, RT2, conveyor). Methods are pure functions of their array
-    arguments and can be jitted and vmapped by the caller.
+    Places are indexed per agent in ``room.places`` order (kitting room,
+    human: HT1, HT2; robot: RT1, RT2, conveyor; sim2022: W1..W4 for both).
+    Methods are pure functions of their array arguments and can be jitted
+    and vmapped by the caller.
     """
 
     def __init__(self, room: room_lib.Room | None = None):
         self.room = room_lib.load() if room is None else room
         self.mx = mjx.put_model(self.room.sim_model, impl="jax")
-        n_places = max(len(p) for p in room_lib.PLACES)
+        n_places = max(len(p) for p in self.room.places)
         legs = np.zeros((len(room_lib.AGENTS), n_places, 2, room_lib.MAX_WAYPOINTS, 2), np.float32)
         n_legs = np.ones((len(room_lib.AGENTS), n_places, 2), np.int32)
-        for a, places in enumerate(room_lib.PLACES):
+        for a, places in enumerate(self.room.places):
             for i in range(n_places):
                 # Agents with fewer places repeat their last one (never selected).
                 legs[a, i], n_legs[a, i] = self.room.legs(a, places[min(i, len(places) - 1)])
         self.legs = jnp.asarray(legs)
         self.n_legs = jnp.asarray(n_legs)
         self.params = [trip_params(self.room, a) for a in range(len(room_lib.AGENTS))]
-        self.sa_stand = jnp.asarray(np.stack([self.room.stand(a, room_lib.SA) for a in range(2)]), jnp.float32)
+        self.sa_stand = jnp.asarray(np.stack([self.room.home_stand(a) for a in range(2)]), jnp.float32)
         self.radius = jnp.asarray(self.room.radius, jnp.float32)
         self.ctrl_max = jnp.asarray(self.room.ctrl_max, jnp.float32)
 

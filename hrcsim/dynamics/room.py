@@ -1,6 +1,8 @@
-"""The MuJoCo scene of the study room, host side (SPEC §2, §8).
+"""The MuJoCo scenes of the two worlds, host side (SPEC §2, §8, §11.2).
 
-``load()`` compiles ``hrcsim/assets/room.xml`` once and reads everything the
+``load()`` compiles ``hrcsim/assets/room.xml`` (the kitting room) once, and
+``load_world("sim2022")`` compiles ``hrcsim/assets/sim2022.xml`` (the 2022
+simulation world); either reads everything the
 jitted trip simulation needs as numpy arrays: stand points, straight-line
 paths per (agent, place), qpos/qvel/ctrl addresses of each agent, body radii,
 velocity-servo time constants and the per-axis control bounds. Nothing here
@@ -11,6 +13,10 @@ pictures and for reading positions, and ``sim_model``, the same scene with
 everything the dynamics never touch deleted (world geoms, sites, cameras,
 lights, the mocap blocks). Both have the same qpos/qvel/ctrl layout and give
 identical trajectories; stepping ``sim_model`` is cheaper (docs/mjx.md).
+
+A scene names, per agent, one home stand point (``home``: the kitting room's
+shared area ``SA``, the 2022 world's table ``T``) and the places it drives to
+from there (``places``): every path is home -> place -> home.
 """
 
 from __future__ import annotations
@@ -21,7 +27,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-SCENE_PATH = Path(__file__).resolve().parent.parent / "assets" / "room.xml"
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+SCENE_PATH = ASSETS / "room.xml"
+SIM2022_SCENE_PATH = ASSETS / "sim2022.xml"
 
 HUMAN = 0
 ROBOT = 1
@@ -31,7 +39,16 @@ AGENT_BODY_GEOM = ("h_body", "r_base")  # the geom whose radius is the agent's f
 # Places each agent walks to from its shared-area stand point.
 PLACES = (("HT1", "HT2"), ("RT1", "RT2", "conveyor"))
 SA = "SA"
-HOME_KEY = "home"  # keyframe with both agents at their SA stand points
+HOME_KEY = "home"  # keyframe with both agents at their home stand points
+# The 2022 simulation world (SPEC §11.2): home is each agent's table T, the places are the four
+# workspaces (a spot's workspace is spot // 5, for placing and for returning a wrong block alike).
+SIM2022_HOME = "T"
+SIM2022_PLACES = (("W1", "W2", "W3", "W4"), ("W1", "W2", "W3", "W4"))
+# Scene, agents' places and home stand of each world (``scenario.name``).
+WORLDS = {
+    "kitting": (SCENE_PATH, PLACES, SA),
+    "sim2022": (SIM2022_SCENE_PATH, SIM2022_PLACES, SIM2022_HOME),
+}
 N_SPOTS = 20
 COLOR_MATERIALS = ("green", "orange", "pink", "blue")  # order of hrcsim.task.COLORS
 MAX_WAYPOINTS = 4  # padded length of a leg's waypoint array (straight legs use 1)
@@ -65,8 +82,8 @@ class Room:
 
     model: mujoco.MjModel  # the full scene
     sim_model: mujoco.MjModel  # agents only: what mjx steps
-    home_qpos: np.ndarray  # (nq,) both agents at their SA stand points
-    stands: dict  # (agent, place) -> (2,) world xy, place in PLACES[agent] + ("SA",)
+    home_qpos: np.ndarray  # (nq,) both agents at their home stand points
+    stands: dict  # (agent, place) -> (2,) world xy, place in places[agent] + (home,)
     qpos_adr: np.ndarray  # (2, 2) int32 [agent, axis]
     qvel_adr: np.ndarray  # (2, 2) int32
     ctrl_adr: np.ndarray  # (2, 2) int32
@@ -75,33 +92,39 @@ class Room:
     ctrl_max: np.ndarray  # (2,) per-axis control bound per agent (m/s)
     spots: np.ndarray  # (20, 3) spot site positions
     color_rgba: np.ndarray  # (4, 4) block colors, order of hrcsim.task.COLORS
+    places: tuple = PLACES  # per agent: the place names it drives to from home
+    home: str = SA  # the name of both agents' home stand (paths start and end there)
 
     @property
     def timestep(self) -> float:
         return float(self.sim_model.opt.timestep)
 
     def stand(self, agent: int, place: str) -> np.ndarray:
-        """(2,) xy of an agent's stand point at a place (``"SA"`` or a table)."""
+        """(2,) xy of an agent's stand point at a place (its home, e.g. ``"SA"``, or a place)."""
         return self.stands[(agent, place)]
 
+    def home_stand(self, agent: int) -> np.ndarray:
+        """(2,) xy of the agent's home stand point (SA in the kitting room, T in sim2022)."""
+        return self.stands[(agent, self.home)]
+
     def path(self, agent: int, place: str) -> np.ndarray:
-        """(k, 2) polyline from the agent's SA stand point to its stand point at ``place``."""
-        # Straight lines in the default layout (the scene keeps them clear of tables).
-        return np.stack([self.stand(agent, SA), self.stand(agent, place)])
+        """(k, 2) polyline from the agent's home stand point to its stand point at ``place``."""
+        # Straight lines in both scenes (the kitting room keeps them clear of tables).
+        return np.stack([self.home_stand(agent), self.stand(agent, place)])
 
     def path_length(self, agent: int, place: str) -> float:
         p = self.path(agent, place)
         return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
     def round_trip_m(self, agent: int, place: str) -> float:
-        """SA -> place -> SA along the path the agent takes."""
+        """home -> place -> home along the path the agent takes."""
         return 2.0 * self.path_length(agent, place)
 
     def leg(self, agent: int, place: str, outbound: bool) -> tuple[np.ndarray, int]:
         """Padded (MAX_WAYPOINTS, 2) waypoints of one leg and their count.
 
         The leg starts where the agent stands (not a waypoint): outbound goes
-        SA -> place, back goes place -> SA. Padding repeats the last point.
+        home -> place, back goes place -> home. Padding repeats the last point.
         """
         p = self.path(agent, place)
         wp = p[1:] if outbound else p[::-1][1:]
@@ -112,7 +135,7 @@ class Room:
         return np.concatenate([wp, pad]).astype(np.float32), n
 
     def legs(self, agent: int, place: str) -> tuple[np.ndarray, np.ndarray]:
-        """(2, MAX_WAYPOINTS, 2) waypoints and (2,) counts of the round trip SA -> place -> SA."""
+        """(2, MAX_WAYPOINTS, 2) waypoints and (2,) counts of the round trip home -> place -> home."""
         out, n_out = self.leg(agent, place, True)
         back, n_back = self.leg(agent, place, False)
         return np.stack([out, back]), np.asarray([n_out, n_back], np.int32)
@@ -139,8 +162,13 @@ def _strip(spec: mujoco.MjSpec) -> mujoco.MjModel:
     return spec.compile()
 
 
-def load(path: str | Path = SCENE_PATH) -> Room:
-    """Compile the scene and read its static arrays."""
+def load(path: str | Path = SCENE_PATH, places: tuple = PLACES, home: str = SA) -> Room:
+    """Compile the scene and read its static arrays.
+
+    ``places``: per agent, the names of the places it drives to; ``home``: the
+    name of the stand both agents start from and return to. The scene must
+    have a site ``{h,r}_stand_{name}`` for each, and the keyframe ``home``.
+    """
     model = mujoco.MjModel.from_xml_path(str(path))
     sim_model = _strip(mujoco.MjSpec.from_file(str(path)))
     for field in ("nq", "nv", "nu", "na"):
@@ -153,7 +181,7 @@ def load(path: str | Path = SCENE_PATH) -> Room:
 
     stands = {}
     for agent, prefix in enumerate(AGENT_PREFIX):
-        for place in (SA,) + PLACES[agent]:
+        for place in (home,) + tuple(places[agent]):
             stands[(agent, place)] = _site_xy(model, data, f"{prefix}_stand_{place}")
 
     adr = [_addresses(model, p) for p in AGENT_PREFIX]
@@ -182,7 +210,17 @@ def load(path: str | Path = SCENE_PATH) -> Room:
         ctrl_max=np.asarray(ctrl_max),
         spots=spots,
         color_rgba=color_rgba,
+        places=tuple(tuple(p) for p in places),
+        home=home,
     )
+
+
+def load_world(world: str = "kitting") -> Room:
+    """The compiled scene of a world (``scenario.name``): ``kitting`` or ``sim2022``."""
+    if world not in WORLDS:
+        raise ValueError(f"scenario.name={world!r}: no MuJoCo scene; allowed: {sorted(WORLDS)}")
+    path, places, home = WORLDS[world]
+    return load(path, places, home)
 
 
 def table_footprints(room: Room) -> dict[str, tuple[np.ndarray, np.ndarray]]:

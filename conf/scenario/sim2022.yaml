@@ -1,0 +1,31 @@
+# @package _global_
+# The paper's own 2022 simulation world (SPEC §11), where its Tables III and IV come from:
+# four chains at four workspaces, one shared table, durations by workspace from the pixel
+# geometry, the reference human and estimator, and the reference planner's objective.
+# Every constant is a key of its own section; docs/model.md says where each comes from.
+defaults:
+  - /scenario/scenario_schema@scenario
+  - _self_
+
+scenario:
+  name: sim2022
+  pattern: sim2022
+  human_stock: 7       # one table, 7 blocks of each color (SPEC §11.1)
+  robot_stock: 0
+  shared_stock: true
+  release_on_selection: true  # a taken spot releases its chain successor (SPEC §11.3)
+human:
+  policy: sim2022
+  assign_time_s: 0.0   # an assignment to the robot puts the block on its tray at once
+  close_weight: 2.0
+  far_weight: 2.0
+robot:
+  waits_for_first_action: false  # the reference robot plans at t = 0
+estimator:
+  grid_f: 6
+  prior_f: 0.8
+  empty_assign_informative: false
+  error_observed_at: selection
+planner:
+  robot_switch: tr_pf
+  correction_load: false
