@@ -7,6 +7,8 @@ N ?= 40
 # The study under reproduce runs the event backend: on 2 CPU cores dynamics=mjx (the
 # default of hrcsim) about doubles its time (docs/mjx.md). make reproduce DYN=mjx for the MJX room.
 DYN ?= event
+# The paper's study runs in its own simulation world (SPEC §11); WORLD=kitting for the user-study room.
+WORLD ?= sim2022
 
 .PHONY: setup reproduce test test-fast bench clean
 
@@ -20,7 +22,7 @@ setup: $(STAMP)
 
 # The paper's 9 human cells x 3 planners at N humans per cell; prints the tables.
 reproduce: $(STAMP)
-	$(BIN)/hrcsim study n_humans=$(N) dynamics=$(DYN) out=results/study_N$(N)
+	$(BIN)/hrcsim study scenario=$(WORLD) n_humans=$(N) dynamics=$(DYN) out=results/study_$(WORLD)_N$(N)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2

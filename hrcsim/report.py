@@ -90,7 +90,8 @@ PAPER_ROUNDING = 0.005  # the paper's means are given to two decimals
 CELL_KEYS = ("human.p_follow", "human.p_error", "human.drift", "planner.name", "planner.adaptive",
              "planner.fixed_p_f", "planner.fixed_p_e", "seed")
 WORLD_KEYS = ("scenario.name", "scenario.robot_time_ratio")
-OPTION_KEYS = ("human.policy", "human.release_on_selection", "human.cascade", "human.take_back",
+OPTION_KEYS = ("human.policy", "human.release_on_selection", "scenario.release_on_selection", "human.cascade",
+               "human.take_back",
                "planner.keep_startable", "planner.preassign", "planner.robot_switch",
                "estimator.wrong_assign_class", "estimator.normalise_transition", "estimator.error_observed_at",
                "dynamics.name")
@@ -630,8 +631,8 @@ def paper_match_markdown(match: pd.DataFrame, head: str, world: list[str]) -> st
         cols = [f"{r.p_follow:g}", f"{r.p_error:g}", PLANNER_LABEL.get(r.planner, r.planner), str(int(r.n))]
         for short in METRIC_SHORT.values():
             pv = r[f"{short}_paper"]
-            cols += [_fmt(r[f"{short}_mean"]), _iv(r[f"{short}_lo15"], r[f"{short}_hi15"]) + _in_mark(r[f"{short}_inside"]),
-                     "—" if pv is None or pd.isna(pv) else f"{pv:g}"]
+            iv = _iv(r[f"{short}_lo15"], r[f"{short}_hi15"]) + _in_mark(r[f"{short}_inside"])
+            cols += [_fmt(r[f"{short}_mean"]), iv, "—" if pv is None or pd.isna(pv) else f"{pv:g}"]
         pe_ = r["errors_paper"]
         cols += [_fmt(r.errors_median, 1), "—" if pe_ is None or pd.isna(pe_) else f"{pe_:g}",
                  _fmt(r.makespan_median, 0)]
@@ -730,7 +731,8 @@ def table_markdown(cells: dict, pooled: dict, metric: str, title: str, n_note: s
              f"(one-way ANOVA, p < {ALPHA}, the paper's test) and `†` when it still does after "
              "Holm's correction over the table's comparisons; `*` in a paper column is the paper's mark.", "",
              MATCH_NOTE, ""]
-    head = "| P_follow | P_error | " + " | ".join(f"{PLANNER_LABEL.get(p, p)} | paper | 15 runs" for p in planners) + " |"
+    head = ("| P_follow | P_error | " + " | ".join(f"{PLANNER_LABEL.get(p, p)} | paper | 15 runs" for p in planners)
+            + " |")
     lines += [head, "|---|---|" + "---|---|---|" * len(planners), *body]
     lines += ["", f"## Tests: each non-adaptive planner against the adaptive one ({metric})", ""]
     if not len(cmp):

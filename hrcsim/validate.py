@@ -23,9 +23,11 @@ WRONG_ASSIGN_CLASSES = ("assign", "other")
 ERROR_OBSERVED_AT = ("placement", "selection")
 KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
+ASSIGN_WHEN = ("feasible", "needed")
+SIM2022_TIMING = ("nominal", "as_run")
 
 
-def _check_sim2022(e: list, s) -> None:
+def _check_sim2022(e: list, s, stocks: bool) -> None:
     """The 2022 world's geometry: four stand points per agent, positive speeds, a full pattern."""
     g = s.sim2022
     for key in ("human_table_px", "robot_table_px"):
@@ -40,6 +42,11 @@ def _check_sim2022(e: list, s) -> None:
         _positive(e, f"scenario.sim2022.{key}", getattr(g, key))
     _nonneg(e, "scenario.sim2022.robot_extra_s", g.robot_extra_s)
     _nonneg(e, "scenario.sim2022.table_zone_px", g.table_zone_px)
+    if g.timing not in SIM2022_TIMING:
+        e.append(f"scenario.sim2022.timing={g.timing!r}: allowed: {list(SIM2022_TIMING)}")
+    for key in ("step_s", "carry_step_s", "robot_step_px"):
+        _positive(e, f"scenario.sim2022.{key}", getattr(g, key))
+    _nonneg(e, "scenario.sim2022.robot_arrive_px", g.robot_arrive_px)
     far = list(g.human_far_ws)
     if not all(isinstance(w, int) and 1 <= w <= task.N_WORKSPACES for w in far):
         e.append(f"scenario.sim2022.human_far_ws={far!r}: allowed: workspace numbers 1..{task.N_WORKSPACES}")
@@ -48,7 +55,7 @@ def _check_sim2022(e: list, s) -> None:
             or any(c not in task.COLORS for ws in cols for c in ws)):
         e.append(f"scenario.sim2022.colors={cols!r}: must be {task.N_WORKSPACES} lists of "
                  f"{task.SPOTS_PER_WORKSPACE} colors from {list(task.COLORS)}")
-    elif isinstance(s.human_stock, int):
+    elif stocks and isinstance(s.human_stock, int):
         for c in task.COLORS:
             k = sum(ws.count(c) for ws in cols)
             have = s.human_stock + (0 if s.shared_stock else s.robot_stock)
@@ -108,8 +115,8 @@ def check(cfg) -> None:
     except (OSError, ValueError, KeyError) as exc:
         e.append(f"scenario.patterns_file={s.patterns_file!r}: cannot be read as a patterns file ({exc})")
         patterns = {}
+    _check_sim2022(e, s, stocks=world == "sim2022")
     if world == "sim2022":
-        _check_sim2022(e, s)
         patterns = {}  # the 2022 world has its own fixed pattern
     elif patterns and s.pattern not in patterns:
         e.append(f"scenario.pattern={s.pattern!r}: unknown pattern; allowed: {sorted(patterns)}")
@@ -142,6 +149,9 @@ def check(cfg) -> None:
     for k, v in dict(r.measured_s).items():
         _positive(e, f"robot.measured_s.{k}", v)
     _nonneg(e, "robot.sa_dwell_s", r.sa_dwell_s)
+    _nonneg(e, "robot.plan_time_s", r.plan_time_s)
+    if r.plan_time_s and cfg.dynamics.name == "mjx":
+        e.append(f"robot.plan_time_s={r.plan_time_s!r}: allowed with dynamics=mjx: 0 (planning time is event-only)")
 
     est = cfg.estimator
     _int_at_least(e, "estimator.grid_f", est.grid_f, 2)
@@ -171,6 +181,9 @@ def check(cfg) -> None:
         e.append(f"planner.keep_startable={p.keep_startable!r}: allowed: {list(KEEP_STARTABLE)}")
     if p.robot_switch not in ROBOT_SWITCH:
         e.append(f"planner.robot_switch={p.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
+    if p.assign_when not in ASSIGN_WHEN:
+        e.append(f"planner.assign_when={p.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
+    _nonneg(e, "planner.assign_lag_s", p.assign_lag_s)
 
     sv = cfg.solver
     _positive(e, "solver.time_limit_s", sv.time_limit_s)

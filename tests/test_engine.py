@@ -174,3 +174,43 @@ def test_event_room_light_covers_the_robots_zone_passes():
     drive_off_ends = rb.pass_end[~ret].to_numpy()
     assert np.isin(np.round(h.t_end.to_numpy(), 3), np.round(drive_off_ends, 3)).any()
     assert (r.episodes.human_red_wait_s > 0).any()
+
+
+# ---------------------------------------------------------------------------
+# The paper's 2022 simulation world (SPEC §11)
+
+
+def test_sim2022_world_runs_to_the_end_with_one_shared_table():
+    cfg, r = _run(24, "scenario=sim2022", "human.p_follow=0.3", "human.p_error=0.8")
+    df = r.episodes
+    assert set(df.status) == {"done"}
+    assert (df.n_correct_spots == task.N_SPOTS).all()
+    stock = cfg.scenario.human_stock
+    for name in task.COLORS:
+        # One table for both agents: the robot's own stock is never touched.
+        assert (df[f"stock_robot_{name}"] == cfg.scenario.robot_stock).all()
+        # Every block is on the table or on a spot (5 spots of each color in the fixed pattern).
+        assert (df[f"stock_human_{name}"] == stock - 5).all(), name
+    # A wrong block on the robot's tray is rejected by the robot or carried off by the human (double error).
+    assert (df.n_robot_rejects <= df.n_wrong_assignments).all()
+    assert (df.n_robot_rejects < df.n_wrong_assignments).any()
+
+
+def test_sim2022_robot_plans_first_and_assignments_take_no_time():
+    _, r = _run(12, "scenario=sim2022", "human.p_follow=0.3", "human.p_error=0.4")
+    a = r.actions
+    first = a.sort_values(["row", "t_start"]).groupby("row").head(1)
+    assert (first.t_start == 0).all()
+    h2 = a[(a.agent == 0) & (a.act == task.H_ASSIGN)]
+    assert len(h2) and (h2.t_end == h2.t_start).all()
+
+
+def test_sim2022_human_never_reaches_its_table_while_the_robot_is_at_its_own():
+    _, r = _run(24, "scenario=sim2022", "human.p_follow=0.6", "human.p_error=0.4")
+    a = r.actions
+    for ep, g in a.groupby("row"):
+        rob = g[(g.agent == 1) & g.pass_start.notna()]
+        ends = g[(g.agent == 0) & g.act.isin([task.H_DO, task.H_DO_ASSIGNED])].t_end.to_numpy()
+        for lo, hi in list(zip(rob.pass_start, rob.pass_end)) + list(zip(rob.sa_start, rob.sa_end)):
+            assert not ((ends > lo + 1e-4) & (ends < hi - 1e-4)).any(), (ep, lo, hi)
+    assert r.episodes.human_red_wait_s.sum() > 0  # the rule did hold some humans back

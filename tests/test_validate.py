@@ -139,3 +139,31 @@ def test_planner_never_crashes_and_acts_validly(states, busy, remaining, p, robo
             pred = task.predecessor()[s]
             assert pred < 0 or state[pred] == task.PLACED_CORRECT  # precedence holds at start
     assert not (plan.assign & (state == task.PLACED_CORRECT)).any()
+
+
+@pytest.mark.parametrize("override, key", [
+    ("scenario.name=moon", "scenario.name"),
+    ("scenario.sim2022.timing=fast", "scenario.sim2022.timing"),
+    ("scenario.sim2022.robot_px_per_s=0", "scenario.sim2022.robot_px_per_s"),
+    ("scenario.robot_time_ratio=-1", "scenario.robot_time_ratio"),
+    ("human.policy=robotic", "human.policy"),
+    ("planner.keep_startable=never", "planner.keep_startable"),
+    ("planner.robot_switch=cf", "planner.robot_switch"),
+    ("planner.assign_when=later", "planner.assign_when"),
+    ("estimator.wrong_assign_class=follow", "estimator.wrong_assign_class"),
+    ("estimator.error_observed_at=never", "estimator.error_observed_at"),
+    ("robot.plan_time_s=-2", "robot.plan_time_s"),
+])
+def test_world_keys_are_checked(override, key):
+    from conftest import compose_cfg
+
+    with pytest.raises(validate.ConfigError, match=key.replace(".", r"\.")):
+        validate.check(compose_cfg("dynamics=event", override))
+
+
+def test_sim2022_stock_must_cover_the_pattern():
+    from conftest import compose_cfg
+
+    with pytest.raises(validate.ConfigError, match="needs 5"):
+        validate.check(compose_cfg("scenario=sim2022", "scenario.human_stock=4"))
+    validate.check(compose_cfg("scenario=sim2022"))

@@ -43,6 +43,8 @@ from hrcsim.dynamics.event import EventDynamics
 HUMAN_TABLE_INDEX = {"HT1": 0, "HT2": 1}
 ROBOT_PLACE_INDEX = {"RT1": 0, "RT2": 1, "conveyor": 2}
 OUTBOUND, BACK = 0, 1  # leg index of a round trip (SA -> place, place -> SA)
+# sim2022: periods per leg by which the robot's dwell away is shortened (its trip may start off the stand).
+GRID_MARGIN_PERIODS = 1
 ROUND_TRIP_TOL_M = 1e-3  # sim2022: the scene's round trips must be the scenario's (pixels x m_per_px)
 
 
@@ -128,11 +130,13 @@ class MjxDynamics(EventDynamics):
         self.legs, self.n_legs, self.tails = self.sim.legs, self.sim.n_legs, jnp.asarray(tails)
 
     def _robot_trip_on_grid(self, n_places: int) -> tuple[np.ndarray, np.ndarray]:
-        """(seconds, metres) of the robot's round trip per place as the engine steps it.
+        """(seconds, metres) of the robot's round trip per place from home, as the engine steps it.
 
-        Seconds: whole control periods per leg, the robot stopped on arrival,
-        the longest over a start at home and the stops left by a previous trip
-        (each leg ends up to ``ARRIVE_TOL_M`` short). Metres: from home.
+        Seconds: whole control periods per leg (the robot stopped on arrival)
+        plus ``GRID_MARGIN_PERIODS`` per leg: a leg starts where the last one
+        stopped, up to ``ARRIVE_TOL_M`` off the stand point, which moves its
+        arrival by about a period either way; the placement's wait at home
+        absorbs an early arrival, a late one would lengthen the action.
         """
         a = room_lib.ROBOT
         cap = jnp.float32(min(self.robot_speed, float(self.ctrl_max[a])))
@@ -141,18 +145,16 @@ class MjxDynamics(EventDynamics):
         def leg(data, place, which):
             t = mjx_trip.trip(self.mx, data, self.sim.legs[a, place, which], self.sim.n_legs[a, place, which], cap,
                               self.params[a])
-            periods = jnp.ceil(t.duration_s / self.period - 1e-3)
+            periods = jnp.ceil(t.duration_s / self.period - 1e-3) + GRID_MARGIN_PERIODS
             return t.data.replace(qvel=jnp.zeros_like(t.data.qvel)), periods, t.path_length
 
-        def round_trip(data, place):
-            data, n_out, m_out = leg(data, jnp.int32(place), jnp.int32(OUTBOUND))
-            data, n_back, m_back = leg(data, jnp.int32(place), jnp.int32(BACK))
-            return data, float(n_out + n_back) * self.period, float(m_out + m_back)
-
-        starts = [self._home] + [round_trip(self._home, q)[0] for q in range(n_places)]
-        secs = np.array([max(round_trip(d, p)[1] for d in starts) for p in range(n_places)])
-        metres = np.array([round_trip(self._home, p)[2] for p in range(n_places)])
-        return secs, metres
+        secs, metres = [], []
+        for p in range(n_places):
+            data, n_out, m_out = leg(self._home, jnp.int32(p), jnp.int32(OUTBOUND))
+            _, n_back, m_back = leg(data, jnp.int32(p), jnp.int32(BACK))
+            secs.append(float(n_out + n_back) * self.period)
+            metres.append(float(m_out + m_back))
+        return np.array(secs), np.array(metres)
 
     # ------------------------------------------------------------ time grid
     def ticks(self, seconds) -> jax.Array:
