@@ -146,8 +146,8 @@ def test_travel_per_action_matches_the_pixel_geometry(batch):
 
 
 def test_action_times_are_the_nominal_ones(batch):
-    """Robot placements take 2 d_r / 150 + 2 s exactly (on the grid), returns within a few periods;
-    a human walk takes 2 d_h / 200 s plus at most a few periods, plus any wait at its table."""
+    """Robot placements take 2 d_r / 150 + 2 s (on the grid), returns up to a few periods less;
+    a human walk takes 2 d_h / 200 s plus about a period, plus any wait at its table."""
     cfg, r = batch
     dt = cfg.dynamics.control_period_s
     a = r.actions
@@ -156,15 +156,15 @@ def test_action_times_are_the_nominal_ones(batch):
     assert np.abs((rb.t_end - rb.t_start).to_numpy() - want).max() <= dt / 2 + 1e-4
     ret = a[(a.agent == 1) & (a.act == task.R_RETURN)]
     assert len(ret) > 0
-    want = ROBOT_NOMINAL_S[WS[ret.spot.to_numpy().astype(int)]]
-    assert np.abs((ret.t_end - ret.t_start).to_numpy() - want).max() <= 4 * dt
+    err = (ret.t_end - ret.t_start).to_numpy() - ROBOT_NOMINAL_S[WS[ret.spot.to_numpy().astype(int)]]
+    assert np.all((err >= -4 * dt) & (err <= dt / 2 + 1e-4)), err
     h = a[(a.agent == 0) & a.act.isin(WALKS_H)]
     extra = (h.t_end - h.t_start).to_numpy() - HUMAN_NOMINAL_S[WS[h.spot.to_numpy().astype(int)]]
     assert extra.min() >= -2 * dt
-    assert np.median(extra) <= 3 * dt
-    # An assignment to the robot (H2) takes no time of its own (a period at most, the grid's).
+    assert np.median(extra) <= 2 * dt
+    # An assignment to the robot (H2) takes no time, also while the robot drives.
     h2 = a[(a.agent == 0) & (a.act == task.H_ASSIGN)]
-    assert len(h2) > 0 and ((h2.t_end - h2.t_start) <= dt + 1e-4).all()
+    assert len(h2) > 0 and ((h2.t_end - h2.t_start) <= 1e-4).all()
 
 
 def test_table_exclusion_holds(batch):
