@@ -90,9 +90,9 @@ PAPER_ROUNDING = 0.005  # the paper's means are given to two decimals
 CELL_KEYS = ("human.p_follow", "human.p_error", "human.drift", "planner.name", "planner.adaptive",
              "planner.fixed_p_f", "planner.fixed_p_e", "seed")
 WORLD_KEYS = ("scenario.name", "scenario.robot_time_ratio")
-OPTION_KEYS = ("human.policy", "human.release_on_selection", "scenario.release_on_selection", "human.cascade",
-               "human.take_back",
-               "planner.keep_startable", "planner.preassign", "planner.robot_switch",
+OPTION_KEYS = ("human.policy", "scenario.release_on_selection", "human.cascade", "human.take_back",
+               "scenario.sim2022.timing", "robot.plan_time_s",
+               "planner.keep_startable", "planner.preassign", "planner.robot_switch", "planner.assign_when",
                "estimator.wrong_assign_class", "estimator.normalise_transition", "estimator.error_observed_at",
                "dynamics.name")
 WORLD_DEFAULTS = {"scenario.name": "kitting", "scenario.robot_time_ratio": None}  # manifests from before the keys
