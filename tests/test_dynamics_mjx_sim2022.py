@@ -157,7 +157,9 @@ def test_action_times_are_the_nominal_ones(batch):
     ret = a[(a.agent == 1) & (a.act == task.R_RETURN)]
     assert len(ret) > 0
     err = (ret.t_end - ret.t_start).to_numpy() - ROBOT_NOMINAL_S[WS[ret.spot.to_numpy().astype(int)]]
-    assert np.all((err >= -4 * dt) & (err <= dt / 2 + 1e-4)), err
+    # Each of the two legs ends on entering the 5 cm arrival radius (about 0.06 s early at 0.9 m/s).
+    early = max(4 * dt, 2 * 0.05 / 0.9 + dt)
+    assert np.all((err >= -early) & (err <= dt / 2 + 1e-4)), err
     h = a[(a.agent == 0) & a.act.isin(WALKS_H)]
     extra = (h.t_end - h.t_start).to_numpy() - HUMAN_NOMINAL_S[WS[h.spot.to_numpy().astype(int)]]
     assert extra.min() >= -2 * dt
