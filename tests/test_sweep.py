@@ -54,6 +54,14 @@ def test_shipped_sweeps_plan_without_errors():
         assert all(c.n_humans == 3 for c in cells)
     _, cells, _ = sweep.plan(sweep.load_spec(REPO / "sweeps" / "paper_tables.yaml"), ["n_humans=3"])
     assert {c.name for c in cells} >= {"pf0.3_pe0.4_adaptive", "pf0.9_pe0.8_nonadaptive_e035"}
+    # The paper's tables run in the paper's own world; the second file runs the same grid in the room.
+    assert {c.config["scenario"]["name"] for c in cells} == {"sim2022"}
+    assert {c.config["human"]["policy"] for c in cells} == {"sim2022"}
+    _, room, _ = sweep.plan(sweep.load_spec(REPO / "sweeps" / "paper_tables_kitting.yaml"), ["n_humans=3"])
+    assert len(room) == 27 and {c.config["scenario"]["name"] for c in room} == {"kitting"}
+    assert {c.name for c in room} == {c.name for c in cells}
+    _, ratio, _ = sweep.plan(sweep.load_spec(REPO / "sweeps" / "time_ratio.yaml"), ["n_humans=3"])
+    assert sorted({c.config["scenario"]["robot_time_ratio"] for c in ratio}) == [1, 1.5, 2, 3, 4.5]
     _, cells, _ = sweep.plan(sweep.load_spec(REPO / "sweeps" / "changing_humans.yaml"), [])
     names = {c.name for c in cells}
     assert {"pf0.3_pe0.1_adaptive_drift0.5-pf0.9", "pf0.6_pe0.1_nonadaptive_e0_drift0.5-pe0.8"} <= names
