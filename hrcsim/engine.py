@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hrcsim import estimator, human, task
+from hrcsim import estimator, human, task, validate
 
 INF = jnp.float32(jnp.inf)
 
@@ -25,7 +25,6 @@ R_NEEDS_PLAN = 1  # idle, the host must plan
 R_BUSY = 2
 R_IDLE = 3  # the last plan had nothing for it; re-plans when the task changes
 
-HUMAN_POLICIES = ("spec", "sim2022")  # human.policy: SPEC §4, or the 2022 reference human (SPEC §11.3)
 
 # Physical phases of an action (``dynamics=mjx`` only; the event backend leaves them at NONE).
 PH_NONE = 0
@@ -192,8 +191,8 @@ class Engine:
             take_back=bool(getattr(human_cfg, "take_back", True)),
         )
         policy = str(getattr(human_cfg, "policy", "spec"))
-        if policy not in HUMAN_POLICIES:
-            raise ValueError(f"human.policy={policy!r}: allowed: {list(HUMAN_POLICIES)}")
+        if policy not in validate.HUMAN_POLICIES:
+            raise ValueError(f"human.policy={policy!r}: allowed: {list(validate.HUMAN_POLICIES)}")
         self.policy = policy
         self.wrong_assign_class = {"assign": task.F_ASSIGN, "other": task.F_OTHER}[
             str(getattr(est_cfg, "wrong_assign_class", "assign"))]

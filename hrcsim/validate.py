@@ -11,6 +11,7 @@ import math
 
 from hrcsim import scenario as scenario_mod
 from hrcsim import task
+from hrcsim.planner import ASSIGN_WHEN, KEEP_STARTABLE, ROBOT_SWITCH
 from hrcsim.dynamics import kinematics
 
 PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
@@ -18,12 +19,9 @@ DYNAMICS = ("event", "mjx")
 ROBOT_DURATIONS = ("nominal", "measured")
 MAX_CONTROL_PERIOD_S = 0.2  # mjx: the human servo constant (0.2 s); coarser periods skip the 5 cm arrival band
 MAX_ROBOT_SPEED_MPS = 1.0  # mjx: the robot base's per-axis ctrlrange in the scene
-HUMAN_POLICIES = ("spec", "sim2022")
+HUMAN_POLICIES = ("spec", "sim2022")  # human.policy: SPEC §4, or the 2022 reference human (SPEC §11.3)
 WRONG_ASSIGN_CLASSES = ("assign", "other")
 ERROR_OBSERVED_AT = ("placement", "selection")
-KEEP_STARTABLE = ("no_correction", "always")
-ROBOT_SWITCH = ("cv", "tr_pf")
-ASSIGN_WHEN = ("feasible", "needed")
 SIM2022_TIMING = ("nominal", "as_run")
 
 
