@@ -12,7 +12,7 @@ describe the kitting room's tables (the MJX room and the pictures use them).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -115,8 +115,6 @@ def time_ratio(scen: Scenario, human_speed: float = 1.2) -> float:
 
 def with_time_ratio(scen: Scenario, ratio: float, human_speed: float = 1.2) -> Scenario:
     """The scenario with every robot time (planned and executed) scaled to the given time ratio."""
-    from dataclasses import replace
-
     f = ratio / time_ratio(scen, human_speed)
     zone = None if scen.robot_zone_s is None else scen.robot_zone_s * f
     return replace(

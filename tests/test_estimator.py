@@ -477,7 +477,7 @@ def _engine_observations(seq):
     pool.close()
     table = population.episodes([population.cell_from_config(cfg.human, cfg.planner)], 1)
     ep_one = population.params(table, np.arange(1), 0)
-    s0 = eng.init(ep_one._replace(dyn=jnp.zeros((1, 5), jnp.float32)))
+    s0 = eng.init(ep_one._replace(dyn=jnp.zeros((1, 1), jnp.float32)))
     out = []
     for states, act in seq:
         s = jax.tree_util.tree_map(lambda x: x[0], s0)

@@ -37,7 +37,7 @@ from hrcsim.dynamics import kinematics
 from hrcsim.dynamics import room as room_lib
 
 MIN_NOISE_FACTOR = 0.1  # keeps a noisy duration positive
-LAG = task.N_COLORS  # column of ``episode_data`` with the walking transient of a round trip
+LAG = 0  # column of ``episode_data`` with the walking transient of a round trip
 
 
 class EventDynamics:
@@ -46,7 +46,6 @@ class EventDynamics:
 
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg, room=None):
         """``room``: the compiled room (``room.load()``), loaded here for room kinematics if not given."""
-        self.human_trip = jnp.asarray(scenario.human_trip_m, jnp.float32)
         self.human_trip_sc = jnp.asarray(scenario.human_trip_sc, jnp.float32)
         self.d_handle = float(scenario.d_handle_m)
         self.colors = jnp.asarray(scenario.colors)
@@ -54,7 +53,6 @@ class EventDynamics:
         self.robot_return = jnp.asarray(scenario.robot_return_exec_s, jnp.float32)
         self.robot_trip_spot = jnp.asarray(scenario.robot_trip_spot_m, jnp.float32)
         self.robot_return_trip = jnp.asarray(scenario.robot_return_trip_m, jnp.float32)
-        self.world = scenario.world
         factor = scenario.human_exec_factor
         self.human_factor = None if factor is None else jnp.asarray(factor, jnp.float32)
         self.assign_time = float(human_cfg.assign_time_s)
@@ -89,14 +87,13 @@ class EventDynamics:
         return d * jnp.maximum(f, MIN_NOISE_FACTOR)
 
     def episode_data(self, speed: np.ndarray) -> np.ndarray:
-        """(B, 5): seconds of the human's round trip per block color at its speed, then the
-        walking transient of one round trip (two legs; 0 under nominal kinematics)."""
+        """(B, 1): the walking transient of one round trip at the human's speed (two legs; 0 under
+        nominal kinematics). The walks themselves come from the scenario's per-spot trips."""
         v = np.asarray(speed, np.float32)
-        trips = np.asarray(self.human_trip)[None, :] / v[:, None]
         lag = np.zeros_like(v)
         if self.kinematics == "room":
             lag = 2.0 * kinematics.leg_lag(np.minimum(v, self.human_cap_mps), self.human_tau).astype(np.float32)
-        return np.concatenate([trips, lag[:, None]], axis=1)
+        return lag[:, None]
 
     def human_duration(self, dyn, speed, act, spot, color, key):
         c = jnp.maximum(color, 0)
