@@ -23,7 +23,8 @@ from benchmarks import common
 
 
 def main(argv=None) -> dict:
-    from hrcsim import pool, population, simulate
+    from hrcsim.planning import pool
+    from hrcsim.run import population, simulate
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cell", default="0.6,0.8,adaptive", help="p_follow,p_error,planner")

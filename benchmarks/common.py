@@ -2,7 +2,7 @@
 
 Nothing here changes hrcsim: the per-decision solve times and the recorded
 decision instances come from a ``DecisionPool`` subclass that
-``instrumented()`` puts in the place of the one ``hrcsim.simulate.build``
+``instrumented()`` puts in the place of the one ``hrcsim.run.simulate.build``
 creates, for the duration of a ``with`` block.
 """
 
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hrcsim import planner as planner_mod
-from hrcsim import pool as pool_mod
+from hrcsim.planning import planner as planner_mod
+from hrcsim.planning import pool as pool_mod
 
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -62,8 +62,8 @@ def population(cfg, kind: str, n: int):
     ``cell``: the single mid cell
     p_follow=0.6, p_error=0.4, adaptive planner, ``n`` humans.
     """
-    from hrcsim import population as pop
-    from hrcsim import study
+    from hrcsim.run import population as pop
+    from hrcsim.paper import cells as study
 
     if kind == "study":
         planners = {name: compose(f"planner={name}").planner for name in cfg.study.planners}
@@ -115,12 +115,12 @@ class BenchPool(pool_mod.DecisionPool):
 
 @contextlib.contextmanager
 def instrumented(record: bool = False):
-    """Within the block, ``hrcsim.simulate`` builds BenchPools; yields the list of pools built."""
-    from hrcsim import simulate
+    """Within the block, ``hrcsim.run.simulate`` builds BenchPools; yields the list of pools built."""
+    from hrcsim.run import simulate
 
     # Each measured run starts as in a fresh process: an empty plan store and fresh
     # workers (pools share plans and workers, with their schedule memos, across the runs
-    # of a process: hrcsim.pool.shared_plans, shared_executor). Spawning is then in the run.
+    # of a process: hrcsim.planning.pool.shared_plans, shared_executor). Spawning is then in the run.
     pool_mod.clear_shared_plans()
     pool_mod.shutdown_executors()
     built: list[BenchPool] = []

@@ -66,8 +66,8 @@ import numpy as np
 import pulp
 
 from benchmarks import common
-from hrcsim import planner as pm
-from hrcsim import task
+from hrcsim.planning import planner as pm
+from hrcsim.model import task
 
 DEFAULT_DECISIONS = Path(__file__).resolve().parent / "data" / "decisions.npz"
 SAMPLE_DECISIONS = Path(__file__).resolve().parent / "data" / "sample_decisions.npz"

@@ -5,7 +5,7 @@
 
 For each N, both backends run the same population (``cell``: p_follow=0.6,
 p_error=0.4, adaptive, N humans; ``study``: the 27 paper cells, N // 27 each)
-through ``hrcsim.simulate`` with ``batch_size=N`` (one batch), event first,
+through ``hrcsim.run.simulate`` with ``batch_size=N`` (one batch), event first,
 then mjx, so that both see the same machine load. Reported per run: wall
 time, episodes/s (with and without compile), the split of the wall time into
 stepping (jitted advance and write-back), planning (host CP-SAT), compile (first
@@ -34,7 +34,7 @@ SCHEMA = "hrcsim-bench-mjx-vs-event/1"
 
 
 def run_once(cfg, cells, per_cell) -> dict:
-    from hrcsim import simulate
+    from hrcsim.run import simulate
 
     with common.instrumented():
         r = simulate.simulate(cfg, cells, per_cell)

@@ -4,11 +4,11 @@
                                 [--all] [--set KEY=VALUE ...] [--sample K --sample-out PATH]
 
 Runs the population (default: the paper's 27 study cells x 20 humans, event
-dynamics, cache on) through ``hrcsim.simulate.simulate`` with an
+dynamics, cache on) through ``hrcsim.run.simulate.simulate`` with an
 instrumented pool and writes every decision the planner actually solved
 (the distinct, non-cached ones; ``--all`` keeps the cache hits too) with
 the plan hrcsim gave it. ``benchmarks.common.load_decisions`` reads it back
-as ``hrcsim.planner.Decision`` objects.
+as ``hrcsim.planning.planner.Decision`` objects.
 
 Arrays: state, busy, t_h, t_r, robot_can, human_can (n, 20); human_remaining,
 p_f, p_e, c_f, c_v, c_e (n,); x_round, x_cache_hit, x_status, x_action,
@@ -32,7 +32,7 @@ DEFAULT_OUT = Path(__file__).resolve().parent / "data" / "decisions.npz"
 
 def record(humans: int, kind: str, overrides: list[str], keep_all: bool = False):
     """(decisions, extra columns, meta) of one instrumented run."""
-    from hrcsim import simulate
+    from hrcsim.run import simulate
 
     cfg = common.compose(*overrides)
     cells, per_cell = common.population(cfg, kind, humans * (27 if kind == "study" else 1))
@@ -79,7 +79,7 @@ def record(humans: int, kind: str, overrides: list[str], keep_all: bool = False)
 def sample(ds, extra, k: int, seed: int = 0) -> list[int]:
     """Indices of ``k`` decisions: the hardest kinds first (retries, corrections, a busy human), then random."""
     rng = np.random.default_rng(seed)
-    from hrcsim import task
+    from hrcsim.model import task
 
     corr = np.array([bool((d.state == task.MISPLACED).any()) for d in ds])
     busy = np.array([bool((d.busy != 0).any()) for d in ds])

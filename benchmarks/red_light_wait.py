@@ -36,7 +36,8 @@ def near_ties(actions, within: float = NEAR_TIE_S) -> int:
     The light goes on at each robot zone entry (``sa_start`` of a placement,
     ``pass_start`` of a return); such a visit got in just ahead of the robot.
     """
-    from hrcsim import engine, task
+    from hrcsim.run import engine
+    from hrcsim.model import task
 
     n = 0
     for _, g in actions.groupby("row"):
@@ -59,7 +60,7 @@ def _summary(ep) -> dict:
 
 def main(argv=None) -> dict:
     from benchmarks import common
-    from hrcsim import population, simulate
+    from hrcsim.run import population, simulate
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=400)

@@ -4,7 +4,7 @@
                              [--repeats R] [--set KEY=VALUE ...] [--out benchmarks/results/NAME.json] [--quick]
 
 For each size N, one population runs to the end through
-``hrcsim.simulate.simulate``:
+``hrcsim.run.simulate.simulate``:
 
 * ``study`` (default): the paper's 27 study cells (3 p_follow x 3 p_error x
   3 planners), max(1, N // 27) humans each, so N=64 runs 54 episodes;
@@ -55,7 +55,7 @@ def default_repeats(n_episodes: int) -> int:
 
 def run_once(cfg, cells, per_cell) -> dict:
     """One instrumented run: timing split, pool counters, fresh solve times."""
-    from hrcsim import simulate
+    from hrcsim.run import simulate
 
     with common.instrumented() as pools:
         r = simulate.simulate(cfg, cells, per_cell)

@@ -47,7 +47,7 @@ E2E_VARIANTS = {  # name -> (Hydra overrides, CpModel aliases off in this proces
     "baseline": ([], False),
     "cache off": (["solver.cache=false"], False),
     "processes=1": (["solver.processes=1"], False),
-    # (hrcsim.planner builds its models without the aliases since 548f28a: the last
+    # (hrcsim.planning.planner builds its models without the aliases since 548f28a: the last
     # variant of the earlier runs, "processes=1, no CpModel aliases", is the planner now)
     "processes=1; planner.py at 28a7e48": (["solver.processes=1"], False),
     "schedule memo off": (["solver.schedule_memo=false"], False),
@@ -57,8 +57,8 @@ BASE_REV = "28a7e48"  # the planner before this round's speed-ups
 
 @contextlib.contextmanager
 def planner_module(mod):
-    """The pool plans with ``mod`` (another revision of hrcsim/planner.py) in this process."""
-    from hrcsim import pool as pool_mod
+    """The pool plans with ``mod`` (another revision of hrcsim/planning/planner.py) in this process."""
+    from hrcsim.planning import pool as pool_mod
 
     with _patched(pool_mod, "planner_mod", mod):
         yield
@@ -143,12 +143,12 @@ def cells_sequential(humans: int, repeats: int, base_overrides: list[str]) -> di
 
     ``per-cell plans``: the plan store is emptied before every cell (what each
     cell's own cache gave before plans were shared); ``shared plans``: the
-    cells reuse each other's plans (``hrcsim.pool.shared_plans``). The two
+    cells reuse each other's plans (``hrcsim.planning.pool.shared_plans``). The two
     alternate, order rotating per repeat; the episode records of both are
     checked equal.
     """
-    from hrcsim import pool as pool_mod
-    from hrcsim import simulate
+    from hrcsim.planning import pool as pool_mod
+    from hrcsim.run import simulate
 
     cfg = common.compose(*base_overrides)
     cells, per_cell = common.population(cfg, "study", humans * 27)
@@ -228,7 +228,7 @@ def no_cpmodel_aliases():
 
 def solver_variants(solver_cfg):
     """name -> (planner, context manager factory applied around each plan call)."""
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     cfg = replace(solver_cfg, cache=False)
 
@@ -307,7 +307,7 @@ def allocation_ties(ds, solver_cfg) -> dict:
     The objective is lexicographic (z, then human time), so a different q
     with the same pair is a tie among optima, not a worse allocation.
     """
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     scale = int(solver_cfg.cost_scale)
     base = pm.Planner(replace(solver_cfg, cache=False)).params
@@ -347,11 +347,11 @@ def allocation_ties(ds, solver_cfg) -> dict:
 
 
 def planner_at(rev: str):
-    """``hrcsim/planner.py`` as committed at ``rev``, imported as a module of its own (for A/B)."""
+    """``hrcsim/planning/planner.py`` as committed at ``rev``, imported as a module of its own (for A/B)."""
     import importlib.util
     import tempfile
 
-    src = subprocess.run(["git", "show", f"{rev}:hrcsim/planner.py"], cwd=common.REPO, capture_output=True,
+    src = subprocess.run(["git", "show", f"{rev}:hrcsim/planning/planner.py"], cwd=common.REPO, capture_output=True,
                          text=True, check=True).stdout
     d = Path(tempfile.mkdtemp(prefix="hrcsim_planner_"))
     f = d / f"planner_{rev[:10]}.py"
@@ -370,7 +370,7 @@ def revision_ab(ds, solver_cfg, base_rev: str, variants: dict | None = None) -> 
     around each call). Every plan is compared with the base revision's: same
     action, spot, assignments, rejects, status, retries and makespan.
     """
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     old = planner_at(base_rev)
     cfg = replace(solver_cfg, cache=False)
@@ -420,7 +420,7 @@ def oracle_hints(ds, solver_cfg) -> dict:
     objective, found as the allocations presolve-on returns differently):
     each is hinted with the other optimum.
     """
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     p = pm.Planner(replace(solver_cfg, cache=False))
     st: dict = {}
@@ -475,7 +475,7 @@ def model_reuse(ds, solver_cfg) -> dict:
     """
     from ortools.sat.python import cp_model
 
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     T = {"build": [], "clone": [], "copy_proto": [], "solve": []}
     mark = {}
@@ -555,7 +555,7 @@ def _top(st: pstats.Stats, n: int = 15) -> list[dict]:
 
 
 def profile_run(humans: int, base_overrides: list[str]) -> dict:
-    from hrcsim import simulate
+    from hrcsim.run import simulate
 
     cfg = common.compose(*base_overrides, "solver.processes=1")
     cells, per_cell = common.population(cfg, "study", humans * 27)
@@ -577,7 +577,7 @@ def profile_run(humans: int, base_overrides: list[str]) -> dict:
 
 
 def profile_planner(ds, solver_cfg) -> dict:
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     p = pm.Planner(replace(solver_cfg, cache=False))
     pr = cProfile.Profile()
@@ -595,7 +595,7 @@ def unprofiled_split(ds, solver_cfg) -> dict:
     """Without a profiler: time in CP-SAT's solve calls, in CpModel(), and the rest of Planner.plan."""
     from ortools.sat.python import cp_model
 
-    from hrcsim import planner as pm
+    from hrcsim.planning import planner as pm
 
     acc = {"solve": 0.0, "cpmodel_init": 0.0}
     orig_solve, orig_init = cp_model.CpSolver.solve, cp_model.CpModel.__init__
@@ -642,7 +642,7 @@ def main(argv=None) -> int:
     ap.add_argument("--limit", type=int, default=1500, help="recorded decisions in the solver A/B and profile")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--e2e-variants", default="", help="comma-separated names of E2E_VARIANTS (default: all)")
-    ap.add_argument("--base-rev", default="28a7e48", help="git revision of hrcsim/planner.py for --part ab")
+    ap.add_argument("--base-rev", default="28a7e48", help="git revision of hrcsim/planning/planner.py for --part ab")
     ap.add_argument("--out", type=Path, default=common.RESULTS / "speedups.json")
     a = ap.parse_args(argv)
     if not any(o.split("=", 1)[0].lstrip("+") == "dynamics" for o in a.set):
@@ -660,7 +660,7 @@ def main(argv=None) -> int:
 
         ds = [df.decisions[i] for i in pick(len(df.decisions), a.limit, seed=2)]
     if "ab" in parts:
-        from hrcsim import planner as pm
+        from hrcsim.planning import planner as pm
 
         doc["ab"] = revision_ab(ds, cfg.solver, a.base_rev, {
             "working tree, CP-SAT symmetry + probing at defaults": (

@@ -26,9 +26,9 @@ EXIT_USER_ERROR = 2
 
 
 def conf_dir() -> str:
-    """The Hydra config folder: ``$HRCSIM_CONF`` or the repository's ``conf/``."""
+    """The Hydra config folder: ``$HRCSIM_CONF`` or the package's ``conf/``."""
     env = os.environ.get("HRCSIM_CONF")
-    return str(Path(env).resolve()) if env else str(Path(__file__).resolve().parent.parent / "conf")
+    return str(Path(env).resolve()) if env else str(Path(__file__).resolve().parent / "conf")
 
 
 def _fail(msg: str) -> None:
@@ -89,7 +89,8 @@ def _written(result) -> list[Path]:
 
 def _simulate(obj, cells, n, out: Path):
     """``simulate`` streaming its records to ``out``; a device count the machine lacks is a user error."""
-    from hrcsim import simulate, validate
+    from hrcsim.run import simulate
+    from hrcsim import validate
 
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -116,7 +117,7 @@ def _job_overrides() -> list[str]:
 
 def task_run(cfg) -> None:
     obj = _prepare(cfg)
-    from hrcsim import manifest
+    from hrcsim.run import manifest
 
     out = _cell_dir(obj)
     cfg_dict = manifest.config_dict(cfg)
@@ -128,7 +129,9 @@ def task_run(cfg) -> None:
         print(f"hrcsim run: recomputing {out}: {verdict.reason}")
     manifest.clear(out)
     t0 = time.perf_counter()
-    from hrcsim import population, stats, task
+    from hrcsim.run import population
+    from hrcsim import stats
+    from hrcsim.model import task
 
     manifest.code_record()  # the source as loaded, before a long simulation
     if obj.population.kind == "study":
@@ -160,7 +163,8 @@ def task_run(cfg) -> None:
 
 def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
     """``population=study``: humans fitted to the real sessions, per pattern, compared with them."""
-    from hrcsim import manifest, results, study_sim
+    from hrcsim.run import manifest, results
+    from hrcsim.userstudy import compare as study_sim
 
     print(
         f"hrcsim run: population=study ({study_sim.study_dir(obj)}), planner={obj.planner.name}, "
@@ -190,7 +194,7 @@ def task_render(cfg) -> None:
     """One episode of the configured cell: Gantt chart, beliefs, action log and room pictures (docs/render.md)."""
     obj = _prepare(cfg)
     pictures = obj.render.frames or obj.render.gif
-    from hrcsim import render
+    from hrcsim.pictures import render
 
     backend = ""
     if pictures:
@@ -200,7 +204,10 @@ def task_render(cfg) -> None:
             _fail(str(exc))
     import numpy as np
 
-    from hrcsim import population, results, scenario, simulate, timeline, validate
+    from hrcsim.run import population, results, simulate
+    from hrcsim.model import scenario
+    from hrcsim.pictures import timeline
+    from hrcsim import validate
 
     cell = population.cell_from_config(obj.human, obj.planner)
     k = int(obj.episode_index)
@@ -247,7 +254,7 @@ def task_render(cfg) -> None:
 
 def task_study(cfg) -> None:
     obj = _prepare(cfg)
-    from hrcsim import study
+    from hrcsim.paper import cells as study
 
     planners = {name: _compose_planner(name) for name in obj.study.planners}
     cells = study.cells(obj.study, planners, obj.human)
@@ -285,7 +292,8 @@ def cmd_offline(args: list[str]) -> int:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from hrcsim import offline, scenario
+    from hrcsim.planning import offline
+    from hrcsim.model import scenario
 
     try:
         with initialize_config_dir(config_dir=conf_dir(), version_base="1.3"):
@@ -299,7 +307,7 @@ def cmd_offline(args: list[str]) -> int:
 
 
 def cmd_replay(args: list[str]) -> int:
-    from hrcsim import replay, study_data
+    from hrcsim.userstudy import replay, data as study_data
 
     try:
         replay.main_replay(args)
@@ -342,11 +350,11 @@ def _main(argv: list[str] | None = None) -> int:
     if sub == "replay":
         return cmd_replay(rest)
     if sub == "sweep":
-        from hrcsim import sweep
+        from hrcsim.paper import sweep
 
         return sweep.main(rest)
     if sub == "report":
-        from hrcsim import report
+        from hrcsim.paper import report
 
         return report.main(rest)
     apps = {"run": task_run, "study": task_study, "render": task_render}

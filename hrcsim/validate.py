@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import math
 
-from hrcsim import scenario as scenario_mod
-from hrcsim import task
-from hrcsim.planner import ASSIGN_WHEN, KEEP_STARTABLE, ROBOT_SWITCH
+from hrcsim.model import scenario as scenario_mod
+from hrcsim.model import task
+from hrcsim.planning.planner import ASSIGN_WHEN, KEEP_STARTABLE, ROBOT_SWITCH
 from hrcsim.dynamics import kinematics
 
 PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")

@@ -6,7 +6,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from hrcsim import cli, config, render
+from hrcsim import cli, config
+from hrcsim.pictures import render
 
 # MuJoCo fixes its GL backend when it is first imported (by any test module):
 # choose an offscreen one (EGL, else OSMesa) before that; test_render skips,

@@ -18,7 +18,8 @@ if str(REPO) not in sys.path:
 pulp = pytest.importorskip("pulp")  # the `bench` extra
 
 from benchmarks import common, milp_baseline, run  # noqa: E402
-from hrcsim import planner, task  # noqa: E402
+from hrcsim.planning import planner
+from hrcsim.model import task  # noqa: E402
 
 
 def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
@@ -49,7 +50,8 @@ def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
 def _generated(n: int, seed: int = 0) -> list[planner.Decision]:
     """Small late-episode decisions: few spots left, wrong blocks, pending assignments, a busy human, a missing color."""
     cfg = common.compose()
-    from hrcsim import pool, scenario
+    from hrcsim.planning import pool
+    from hrcsim.model import scenario
 
     scen = scenario.build(cfg.scenario, cfg.robot)
     p = pool.DecisionPool(cfg.solver, cfg.planner, scen)
@@ -179,7 +181,8 @@ def test_near_ties_count_human_visits_just_ahead_of_the_light():
     import pandas as pd
 
     from benchmarks import red_light_wait
-    from hrcsim import engine, task
+    from hrcsim.run import engine
+    from hrcsim.model import task
 
     nan = float("nan")
     h, r = engine.AGENT_HUMAN, engine.AGENT_ROBOT

@@ -11,7 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import compose_cfg
-from hrcsim import planner, task, validate
+from hrcsim.planning import planner
+from hrcsim.model import task
+from hrcsim import validate
 
 BASE = compose_cfg()
 

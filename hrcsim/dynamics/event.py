@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hrcsim import task
+from hrcsim.model import task
 from hrcsim.dynamics import kinematics
 from hrcsim.dynamics import room as room_lib
 

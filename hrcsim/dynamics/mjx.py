@@ -12,7 +12,7 @@ control periods, so all of an episode's events fall on one time grid.
 
 This module gives the engine the static pieces (model, legs, tables by
 color, dwell lengths in periods) and the per-step physics; the phase logic
-(what an agent does next) lives in ``hrcsim.engine``.
+(what an agent does next) lives in ``hrcsim.run.engine``.
 
 Two worlds (``scenario.name``), two scenes. The kitting room
 (``room.xml``): home is the shared area SA, the human fetches from HT1/HT2
@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from hrcsim import task
+from hrcsim.model import task
 from hrcsim.dynamics import mjx_trip
 from hrcsim.dynamics import room as room_lib
 from hrcsim.dynamics.event import EventDynamics

@@ -50,7 +50,7 @@ WORLDS = {
     "sim2022": (SIM2022_SCENE_PATH, SIM2022_PLACES, SIM2022_HOME),
 }
 N_SPOTS = 20
-COLOR_MATERIALS = ("green", "orange", "pink", "blue")  # order of hrcsim.task.COLORS
+COLOR_MATERIALS = ("green", "orange", "pink", "blue")  # order of hrcsim.model.task.COLORS
 MAX_WAYPOINTS = 4  # padded length of a leg's waypoint array (straight legs use 1)
 
 # SPEC §2 round trips per block (m), which the default layout must give.
@@ -91,7 +91,7 @@ class Room:
     tau: np.ndarray  # (2,) velocity-servo time constant mass / kv per agent (s)
     ctrl_max: np.ndarray  # (2,) per-axis control bound per agent (m/s)
     spots: np.ndarray  # (20, 3) spot site positions
-    color_rgba: np.ndarray  # (4, 4) block colors, order of hrcsim.task.COLORS
+    color_rgba: np.ndarray  # (4, 4) block colors, order of hrcsim.model.task.COLORS
     places: tuple = PLACES  # per agent: the place names it drives to from home
     home: str = SA  # the name of both agents' home stand (paths start and end there)
 

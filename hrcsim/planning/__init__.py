@@ -1,0 +1,6 @@
+"""The robot's planning on the host: the CP-SAT allocation and scheduling models (``planner``),
+the pool that solves a round's decisions in parallel with a cache (``pool``), and the
+offline makespan-optimal allocation (``offline``).
+
+May import: ``hrcsim.model``, ``hrcsim.config``; never the run, study, app or CLI wings.
+"""

@@ -1,0 +1,120 @@
+"""Per-episode records (SPEC §9) from the final batched episode states.
+
+One row per episode; column names are a stable interface for other tools
+(``p_follow``, ``p_error``, ``planner``, ``seed``, ``status``, ``makespan``,
+``n_human_errors``, ``n_assigned_to_human``, ``n_assigned_to_robot``, ...).
+Belief trajectories go to a separate long table (one row per decision).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from hrcsim.model import estimator, task
+
+AGENTS = ("human", "robot")
+
+
+def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
+    """The records of the episodes ``rows`` of ``table``; ``keep`` slices the batch."""
+    n = final.n
+    cells = [table.cells[c] for c in table.cell[rows]]
+    status = np.asarray(final.status)[keep]
+    t_end = np.asarray(final.t, float)[keep]
+    wrong_p = np.asarray(n.wrong_placements)[keep]
+    wrong_a = np.asarray(n.wrong_assignments)[keep]
+    est = estimator.make_params(cfg.estimator)
+    b_f = np.asarray(final.belief.b_f)[keep]
+    b_e = np.asarray(final.belief.b_e)[keep]
+    d = {
+        "episode": table.index[rows],
+        "cell": table.cell[rows],
+        "p_follow": [c.p_follow for c in cells],
+        "p_error": [c.p_error for c in cells],
+        "speed": [c.speed for c in cells],
+        "p_assign": [np.nan if c.p_assign is None else c.p_assign for c in cells],
+        "planner": [c.planner for c in cells],
+        "pattern": cfg.scenario.pattern,
+        "dynamics": cfg.dynamics.name,
+        "seed": int(cfg.seed),
+        "status": [task.STATUS_NAMES[s] for s in status],
+        "makespan": np.where(status == task.DONE, t_end, np.nan),
+        "t_end": t_end,
+        "n_human_errors": wrong_p + wrong_a,
+        "n_wrong_placements": wrong_p,
+        "n_wrong_assignments": wrong_a,
+        "n_assigned_to_human": np.asarray(n.assigned_to_human)[keep],
+        "n_assigned_to_robot": np.asarray(n.assigned_to_robot)[keep],
+        "n_followed": np.asarray(n.followed)[keep],
+        "n_robot_rejects": np.asarray(n.robot_rejects)[keep],
+        "n_human_rejects": np.asarray(n.human_rejects)[keep],
+        "n_robot_returns": np.asarray(n.robot_returns)[keep],
+        "n_human_returns": np.asarray(n.human_returns)[keep],
+        "n_human_by_robot": np.asarray(n.human_by_robot)[keep],
+        "n_decisions": np.asarray(n.decisions)[keep],
+        "n_events": np.asarray(n.events)[keep],
+        "human_idle_s": np.asarray(final.h_idle, float)[keep],
+        "robot_idle_s": np.asarray(final.r_idle, float)[keep],
+        "human_red_wait_s": np.asarray(final.h_red_wait, float)[keep],
+        "human_travel_m": np.asarray(final.h_travel, float)[keep],
+        "robot_travel_m": np.asarray(final.r_travel, float)[keep],
+        # Physical measures (dynamics=mjx; NaN under event): every control period of the episode.
+        "min_clearance_m": np.asarray(final.min_clear, float)[keep],
+        "human_max_speed_mps": np.asarray(final.h_vmax, float)[keep],
+        "robot_max_speed_mps": np.asarray(final.r_vmax, float)[keep],
+        "red_light_margin_m": np.asarray(final.red_margin, float)[keep],
+        "n_physics_steps": np.asarray(final.n_steps)[keep],
+        "cache_hits": host["cache_hits"],
+        "n_fallback_plans": host["fallbacks"],
+        "final_p_f": b_f @ np.asarray(est.grid_f),
+        "final_p_e": b_e @ np.asarray(est.grid_e),
+    }
+    placed = np.asarray(final.placed)[keep]
+    for a, agent in enumerate(AGENTS):
+        for c, color in enumerate(task.COLORS):
+            d[f"n_{agent}_{color}"] = placed[:, a, c]
+    human_stock = np.asarray(final.human_stock)[keep]
+    robot_stock = np.asarray(final.robot_stock)[keep]
+    for c, color in enumerate(task.COLORS):
+        d[f"stock_human_{color}"] = human_stock[:, c]
+        d[f"stock_robot_{color}"] = robot_stock[:, c]
+    d["n_actions_logged"] = np.asarray(final.n_log)[keep]
+    d["n_correct_spots"] = (np.asarray(final.spot_state)[keep] == task.PLACED_CORRECT).sum(axis=1)
+    return pd.DataFrame(d)
+
+
+def action_frame(final, keep, rows) -> pd.DataFrame:
+    """Long table of every finished action (the timeline), one row per action."""
+    from hrcsim.run.engine import LOG_COLUMNS
+
+    log = np.asarray(final.log)[keep]
+    n = np.minimum(np.asarray(final.n_log)[keep], log.shape[1])
+    valid = np.arange(log.shape[1])[None, :] < n[:, None]
+    ep_row = np.broadcast_to(rows[:, None], valid.shape)
+    d = {"row": ep_row[valid]}
+    for j, c in enumerate(LOG_COLUMNS):
+        d[c] = log[..., j][valid]
+    df = pd.DataFrame(d)
+    for c in ("agent", "act", "spot", "color"):
+        df[c] = df[c].astype(np.int16)
+    df["wrong"] = df["wrong"].astype(bool)
+    return df
+
+
+def trajectory_frame(final, keep, rows) -> pd.DataFrame:
+    """Long table of the beliefs the planner used at each robot decision."""
+    t = np.asarray(final.traj_t)[keep]
+    valid = ~np.isnan(t)
+    ep_row = np.broadcast_to(rows[:, None], t.shape)
+    k = np.broadcast_to(np.arange(t.shape[1])[None, :], t.shape)
+    return pd.DataFrame(
+        {
+            "row": ep_row[valid],
+            "decision": k[valid],
+            "t": t[valid],
+            "p_f": np.asarray(final.traj_pf)[keep][valid],
+            "p_e": np.asarray(final.traj_pe)[keep][valid],
+            "cum_assigned_to_human": np.asarray(final.traj_assigned)[keep][valid],
+        }
+    )

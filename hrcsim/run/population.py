@@ -1,0 +1,105 @@
+"""Synthetic-human populations: which humans, with which planner, in a run.
+
+A run is a list of cells; a cell is one human behaviour (p_follow, p_error,
+speed, drift) and one planner variant, replicated ``n`` times. Episode ``i``
+of every cell draws from the same PRNG stream ``fold_in(seed, i)``, so the
+planners of a study meet the same humans (common random numbers) and a
+human's result does not depend on how the episodes are batched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hrcsim.run import engine
+from hrcsim.model import human
+
+NEVER = 2.0  # a drift fraction above 1: the drift never happens
+
+
+@dataclass(frozen=True)
+class Cell:
+    p_follow: float
+    p_error: float
+    planner: str
+    adaptive: bool
+    fixed_p_f: float
+    fixed_p_e: float
+    speed: float = 1.2
+    drift_at: float | None = None
+    p_follow_after: float | None = None
+    p_error_after: float | None = None
+    p_assign: float | None = None  # None: g(p_follow)
+
+
+def cell_from_config(human_cfg, planner_cfg) -> Cell:
+    d = human_cfg.drift
+    return Cell(
+        p_follow=float(human_cfg.p_follow),
+        p_error=float(human_cfg.p_error),
+        planner=str(planner_cfg.name),
+        adaptive=bool(planner_cfg.adaptive),
+        fixed_p_f=float(planner_cfg.fixed_p_f),
+        fixed_p_e=float(planner_cfg.fixed_p_e),
+        speed=float(human_cfg.speed),
+        drift_at=None if d.at_fraction is None else float(d.at_fraction),
+        p_follow_after=None if d.p_follow is None else float(d.p_follow),
+        p_error_after=None if d.p_error is None else float(d.p_error),
+    )
+
+
+@dataclass(frozen=True)
+class EpisodeTable:
+    """Host-side list of all episodes of a run (one row each)."""
+
+    cell: np.ndarray  # index into the cell list
+    index: np.ndarray  # episode index within its cell (the PRNG stream)
+    cells: tuple
+
+    def __len__(self) -> int:
+        return len(self.cell)
+
+
+def episodes(cells: list[Cell], n: int) -> EpisodeTable:
+    cell = np.repeat(np.arange(len(cells)), n)
+    index = np.tile(np.arange(n), len(cells))
+    return EpisodeTable(cell=cell, index=index, cells=tuple(cells))
+
+
+def individuals(cells: list[Cell]) -> EpisodeTable:
+    """One episode per cell (a population of distinct humans), each its own PRNG stream."""
+    return EpisodeTable(cell=np.arange(len(cells)), index=np.arange(len(cells)), cells=tuple(cells))
+
+
+def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodeParams:
+    """Batched episode parameters for the given rows of the table."""
+    cs = [table.cells[c] for c in table.cell[rows]]
+
+    def col(f, default=None):
+        return jnp.asarray(np.array([default if getattr(c, f) is None else getattr(c, f) for c in cs], np.float32))
+
+    p_follow = col("p_follow")
+    p_error = col("p_error")
+    hp = human.HumanParams(
+        p_follow=p_follow,
+        p_error=p_error,
+        speed=col("speed"),
+        drift_at=col("drift_at", NEVER),
+        p_follow_after=jnp.where(jnp.isnan(col("p_follow_after", np.nan)), p_follow, col("p_follow_after", np.nan)),
+        p_error_after=jnp.where(jnp.isnan(col("p_error_after", np.nan)), p_error, col("p_error_after", np.nan)),
+        p_assign=col("p_assign", np.nan),
+    )
+    base = jax.random.PRNGKey(seed)
+    keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(table.index[rows], jnp.uint32))
+    return engine.EpisodeParams(
+        human=hp,
+        adaptive=jnp.asarray(np.array([c.adaptive for c in cs])),
+        fixed_p_f=col("fixed_p_f"),
+        fixed_p_e=col("fixed_p_e"),
+        key=keys,
+        dyn=jnp.zeros((len(rows), 1), jnp.float32),  # filled by the dynamics backend
+    )

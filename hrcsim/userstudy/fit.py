@@ -1,0 +1,226 @@
+"""A synthetic-human population fitted to the real study (``population=study``).
+
+Per session, the logs give empirical counterparts of the parameters of the
+synthetic human (SPEC §4):
+
+* ``p_follow``: of the human's decisions taken while a robot assignment was
+  pending, the fraction that were following (doing an assigned subtask).
+  Human events are logged when they end, so each decision is placed one
+  nominal action time before its event (not before the previous event);
+  see ``decision_times``.
+* ``assign_rate``: of the human's own moves (placements it chose and
+  assignments it made), the fraction that were assignments to the robot;
+  SPEC §4 ties this to p_follow through g(p) (``ASSIGN_POLY``).
+* ``p_error``: wrong placements plus wrong-color assignments per own move
+  (SPEC §4's error applies to own moves; removing a correct block, which the
+  model has no action for, is reported separately as ``remove_rate``).
+* ``speed``: an effective walking speed from the logged round-trip distances
+  and the time since the human's previous event; see ``session_speed``.
+
+``sample_humans`` resamples whole sessions of a pattern (keeping the
+correlation of the three parameters) with a small Gaussian jitter.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from hrcsim.userstudy.oep import oep
+from hrcsim.userstudy.data import PATTERNS, StudyFrames
+
+# SPEC §4: g(p) = 0.3636 p^2 - 1.356 p + 0.9982 (the 2022 reference model).
+ASSIGN_POLY = (0.3636, -1.356, 0.9982)
+D_HANDLE_M = 6.0  # picking, scanning and placing as an equivalent distance (SPEC §2 calibration)
+ASSIGN_TIME_S = 2.0  # tablet time of an assignment (config HumanConfig.assign_time_s)
+NOMINAL_SPEED = 1.2  # m/s, the planner's nominal human speed (SPEC §2)
+# The human's event gaps hold walking plus deciding, waiting at the red light
+# and idling; the fast end of the per-event speeds approximates pure work.
+SPEED_QUANTILE = 0.8
+MIN_SPEED_EVENTS = 3  # fewer timed trips than this: the session's speed is unknown
+JITTER_FRACTION = 0.25  # jitter sd as a fraction of the across-session sd of each parameter
+SPEED_FLOOR = 0.1  # m/s; sampled speeds are clipped to at least this
+
+OWN_PLACE = ("Human", "Return")  # self-chosen placements, correct and wrong
+OWN_ASSIGN = ("Assigned_to_Robot", "Reject")  # assignments to the robot, correct and wrong color
+FOLLOW = "Assigned_to_Human"
+DECISIONS = OWN_PLACE + OWN_ASSIGN + (FOLLOW,)
+WRONG = ("Return", "Reject")
+WRONG_REMOVE = "Wrong_Return"
+
+
+def g_assign(p_follow) -> np.ndarray:
+    """SPEC §4's probability that an own move is an assignment to the robot."""
+    return np.polyval(ASSIGN_POLY, np.asarray(p_follow, dtype=float))
+
+
+def session_speed(t: np.ndarray, dist: np.ndarray) -> tuple[float, int]:
+    """Effective speed (m/s) of one session's human and the number of trips used.
+
+    Each physical event (distance > 0) is timed from the human's previous
+    logged event; (distance + D_HANDLE_M) / gap is that trip's speed, a lower
+    bound on the true one because the gap also holds deciding and waiting.
+    The SPEED_QUANTILE quantile of the trip speeds keeps the fast trips.
+    """
+    gaps = np.diff(t)
+    d = dist[1:]
+    ok = (d > 0) & (gaps > 0)
+    if ok.sum() < MIN_SPEED_EVENTS:
+        return float("nan"), int(ok.sum())
+    speeds = (d[ok] + D_HANDLE_M) / gaps[ok]
+    return float(np.quantile(speeds, SPEED_QUANTILE)), int(ok.sum())
+
+
+def decision_times(t: np.ndarray, types: list[str], dist: np.ndarray, speed: float, start: float) -> np.ndarray:
+    """When each human event was decided: its log time less a nominal action time.
+
+    Never earlier than the previous event (the human was busy until then).
+    """
+    v = speed if np.isfinite(speed) else NOMINAL_SPEED
+    dur = np.where(dist > 0, (dist + D_HANDLE_M) / v, ASSIGN_TIME_S)
+    prev = np.concatenate([[start], t[:-1]])
+    return np.maximum(prev, t - dur)
+
+
+def _pending_to_human(robot: pd.DataFrame, human_t: np.ndarray, human_types: list[str], at: np.ndarray) -> np.ndarray:
+    """Robot assignments to the human not yet done or taken back, at each time in ``at``."""
+    plus = robot.loc[robot["type"] == "Assigned_to_Human", "t_action_start"].to_numpy()
+    minus_r = robot.loc[robot["type"] == "Human_by_Robot", "t_action_start"].to_numpy()
+    minus_h = human_t[np.array([k == FOLLOW for k in human_types], dtype=bool)]
+    count = lambda times: np.searchsorted(np.sort(times), at, side="left")  # noqa: E731 (events strictly before)
+    return count(plus) - count(minus_r) - count(minus_h)
+
+
+def session_rates(frames: StudyFrames) -> pd.DataFrame:
+    """One row per session: counts and the empirical rates described in the module doc."""
+    hum = dict(tuple(frames.human_actions.groupby(["id", "task"], sort=False)))
+    rob = dict(tuple(frames.robot_actions.groupby(["id", "task"], sort=False)))
+    est = dict(tuple(frames.estimates.groupby(["id", "task"], sort=False)))
+    codes = dict(zip(frames.participants["id"], frames.participants["interview_code"]))
+    rows = []
+    for task in frames.tasks.itertuples(index=False):
+        key = (task.id, task.task)
+        h = hum.get(key, frames.human_actions.iloc[:0]).sort_values("seq")
+        r = rob.get(key, frames.robot_actions.iloc[:0]).sort_values("seq")
+        e = est.get(key, frames.estimates.iloc[:0]).sort_values("seq")
+        t = h["t"].to_numpy(float)
+        types = list(h["type"])
+        dist = h["travel_distance"].to_numpy(float)
+        speed, n_trips = session_speed(t, dist)
+        decide = decision_times(t, types, dist, speed, task.t_experiment_start)
+        pending = _pending_to_human(r, t, types, decide)
+        is_dec = np.array([k in DECISIONS for k in types], dtype=bool)
+        is_follow = np.array([k == FOLLOW for k in types], dtype=bool)
+        with_pending = is_dec & ((pending > 0) | is_follow)
+        n_place = sum(k in OWN_PLACE for k in types)
+        n_assign = sum(k in OWN_ASSIGN for k in types)
+        own = n_place + n_assign
+        n_wrong = sum(k in WRONG for k in types)
+        n_remove = sum(k == WRONG_REMOVE for k in types)
+        r_assigned = int((r["type"] == "Assigned_to_Human").sum())
+        rows.append({
+            "id": task.id,
+            "task": task.task,
+            "pattern": task.pattern,
+            "interview_code": codes.get(task.id, ""),
+            "robot_assigned": r_assigned,
+            "human_followed": int(is_follow.sum()),
+            "human_assigned": n_assign,
+            "own_placements": n_place,
+            "decisions_with_pending": int(with_pending.sum()),
+            "follow_fraction": is_follow.sum() / r_assigned if r_assigned else np.nan,
+            "p_follow": is_follow.sum() / with_pending.sum() if with_pending.any() else np.nan,
+            "assign_rate": n_assign / own if own else np.nan,
+            "human_errors": n_wrong + n_remove,
+            "p_error": n_wrong / own if own else np.nan,
+            "remove_rate": n_remove / own if own else np.nan,
+            "speed": speed,
+            "speed_trips": n_trips,
+            "oep": oep(e["t_norm"].to_numpy(float), e["p_f"].to_numpy(float)) if len(e) > 3 else np.nan,
+        })
+    df = pd.DataFrame(rows)
+    df["g_of_p_follow"] = g_assign(df["p_follow"])
+    return df
+
+
+PARAMS = ("p_follow", "p_error", "speed")
+
+
+def fit_population(study_frames: StudyFrames) -> dict:
+    """Per pattern: the sessions' (p_follow, p_error, speed), their spread, and a check of g."""
+    rates = session_rates(study_frames)
+    fit: dict = {"patterns": {}, "constants": {
+        "d_handle_m": D_HANDLE_M, "speed_quantile": SPEED_QUANTILE, "jitter_fraction": JITTER_FRACTION,
+        "assign_poly": list(ASSIGN_POLY),
+    }}
+    for pat in PATTERNS:
+        sub = rates[rates["pattern"] == pat]
+        if sub.empty:
+            continue
+        sessions = sub[["id", "task", *PARAMS, "follow_fraction", "assign_rate"]].copy()
+        # A session without a pending assignment (or without timed trips)
+        # gets its pattern's mean for that parameter.
+        means = {p: float(sub[p].mean()) for p in PARAMS}
+        for p in PARAMS:
+            sessions[p] = sessions[p].fillna(means[p])
+        fit["patterns"][pat] = {
+            "n_sessions": int(len(sub)),
+            "sessions": sessions.to_dict(orient="list"),
+            "mean": means,
+            "sd": {p: float(sub[p].std(ddof=1)) for p in PARAMS},
+            "follow_fraction_mean": float(sub["follow_fraction"].mean()),
+            "assign_rate_mean": float(sub["assign_rate"].mean()),
+        }
+    ok = rates[["p_follow", "assign_rate"]].dropna()
+    resid = ok["assign_rate"] - g_assign(ok["p_follow"])
+    fit["g_check"] = {
+        "n_sessions": int(len(ok)),
+        "corr": float(np.corrcoef(ok["p_follow"], ok["assign_rate"])[0, 1]) if len(ok) > 2 else float("nan"),
+        "mean_residual": float(resid.mean()),
+        "rmse": float(np.sqrt((resid**2).mean())),
+        "fitted_poly": [float(c) for c in np.polyfit(ok["p_follow"], ok["assign_rate"], 2)] if len(ok) > 3 else [],
+    }
+    return fit
+
+
+def sample_humans(fit: dict, pattern: str, n: int, seed: int) -> dict:
+    """``n`` synthetic humans for ``pattern``: resampled sessions plus a small jitter.
+
+    Returns numpy arrays p_follow, p_error, speed (and the index of the
+    resampled session). Deterministic in ``seed``.
+    """
+    if pattern not in fit["patterns"]:
+        raise KeyError(f"no fitted sessions for pattern {pattern!r}")
+    if n < 0:
+        raise ValueError("n must be >= 0")
+    entry = fit["patterns"][pattern]
+    rng = np.random.Generator(np.random.PCG64(seed))
+    pick = rng.integers(0, entry["n_sessions"], size=n)
+    out: dict = {"session": pick}
+    frac = fit["constants"]["jitter_fraction"]
+    for p in PARAMS:
+        base = np.asarray(entry["sessions"][p], dtype=float)[pick]
+        sd = entry["sd"][p]
+        jitter = rng.normal(0.0, frac * sd if np.isfinite(sd) else 0.0, size=n)
+        out[p] = base + jitter
+    out["p_follow"] = np.clip(out["p_follow"], 0.0, 1.0)
+    out["p_error"] = np.clip(out["p_error"], 0.0, 1.0)
+    out["speed"] = np.maximum(out["speed"], SPEED_FLOOR)
+    return out
+
+
+SUMMARY_COLUMNS = ("robot_assigned", "human_assigned", "human_errors", "oep")
+
+
+def real_summary(study_frames: StudyFrames) -> pd.DataFrame:
+    """Per pattern: mean, sd and median of the per-session counts and oep."""
+    rates = session_rates(study_frames)
+    rows = []
+    for pat, sub in rates.groupby("pattern"):
+        row = {"pattern": pat, "n_sessions": int(len(sub))}
+        for col in SUMMARY_COLUMNS:
+            row[f"{col}_mean"] = float(sub[col].mean())
+            row[f"{col}_sd"] = float(sub[col].std(ddof=1))
+            row[f"{col}_median"] = float(sub[col].median())
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,143 @@
+"""The decision pool: cache, worker processes, and a worker that dies."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conftest import compose_cfg
+from hrcsim.planning import planner, pool
+from hrcsim.model import scenario, task
+
+
+def _decisions(n, seed=0):
+    """Random mid-episode decisions of pattern B."""
+    cfg = compose_cfg("solver.processes=2", "solver.min_batch_for_pool=1")
+    scen = scenario.build(cfg.scenario, cfg.robot)
+    p = pool.DecisionPool(cfg.solver, cfg.planner, scen)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        state = np.full(task.N_SPOTS, task.INITIAL)
+        for ws in range(task.N_WORKSPACES):
+            k = rng.integers(0, task.SPOTS_PER_WORKSPACE + 1)
+            state[ws * 5 : ws * 5 + k] = task.PLACED_CORRECT
+        busy = np.zeros(task.N_SPOTS, np.int32)
+        out.append(
+            planner.Decision(
+                state=state, busy=busy, human_remaining=0.0, t_h=p.t_h, t_r=p.t_r,
+                robot_can=np.ones(task.N_SPOTS, bool), human_can=np.ones(task.N_SPOTS, bool),
+                p_f=float(rng.uniform()), p_e=float(rng.uniform()), c_f=p.c_f, c_v=p.c_v, c_e=p.c_e,
+            )
+        )
+    return cfg, p, out
+
+
+def _same(a, b):
+    return all(
+        (x.action, x.spot, x.status) == (y.action, y.spot, y.status)
+        and np.array_equal(x.assign, y.assign) and np.array_equal(x.reject, y.reject)
+        for x, y in zip(a, b)
+    )
+
+
+def test_processes_give_the_same_plans_as_in_process_and_cache_dedupes():
+    pool.clear_shared_plans()
+    cfg, p, ds = _decisions(40)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    try:
+        plans, hit = p.plan(ds + ds[:10])
+    finally:
+        p.close()
+    assert _same(plans[:40], local)
+    assert hit[40:].all() and p.solved == len({planner.cache_key(d, p.scale) for d in ds})
+
+
+def test_a_dead_worker_is_replaced_and_its_decisions_resolved(tmp_path):
+    cfg, p, ds = _decisions(24, seed=1)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    p.crash_marker = str(tmp_path / "crash-once")
+    try:
+        plans, _ = p.plan(ds)
+    finally:
+        p.close()
+    assert (tmp_path / "crash-once").exists()  # the fault really happened
+    assert p.worker_restarts >= 1
+    assert len(plans) == len(ds) and _same(plans, local)
+
+
+def test_a_shared_pool_broken_in_an_earlier_use_is_replaced(tmp_path):
+    """A pool broken before this round refuses even the submit; the round must still finish."""
+    import concurrent.futures.process as cfp
+
+    pool.clear_shared_plans()
+    cfg, p, ds = _decisions(8, seed=3)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    ex = pool.shared_executor(p.n_procs, p.solver_cfg)
+    fut = ex.submit(pool._worker_solve, ds[:1], str(tmp_path / "crash-before"))
+    try:
+        fut.result()
+    except cfp.BrokenProcessPool:
+        pass
+    assert ex._broken  # the shared pool is really broken before the round starts
+    try:
+        plans, _ = p.plan(ds)
+    finally:
+        p.close()
+    assert p.worker_restarts >= 1
+    assert _same(plans, local)
+    assert pool.shared_executor(p.n_procs, p.solver_cfg) is not ex  # the broken one was dropped
+
+
+def test_pools_of_a_process_share_plans_but_count_hits_per_run():
+    pool.clear_shared_plans()
+    cfg, p, ds = _decisions(12, seed=2)
+    cfg1 = compose_cfg("solver.processes=1")
+    first = pool.DecisionPool(cfg1.solver, cfg1.planner, p_scen := scenario.build(cfg1.scenario, cfg1.robot))
+    a, hit_a = first.plan(ds + ds[:3])
+    assert first.solved == 12 and first.hits == 3 and hit_a[12:].all() and not hit_a[:12].any()
+    second = pool.DecisionPool(cfg1.solver, cfg1.planner, p_scen)
+    b, hit_b = second.plan(ds + ds[:3])
+    # Nothing solved again, yet the run reports what a cache of its own would: 3 repeats.
+    assert second.solved == 0 and second.shared_hits == 12
+    assert second.hits == 3 and list(hit_b) == list(hit_a)
+    assert _same(a, b) and all(x.solve_s == 0.0 for x in b)
+    # Other plan-relevant solver settings get a store of their own.
+    cfg2 = compose_cfg("solver.processes=1", "solver.seed=1")
+    third = pool.DecisionPool(cfg2.solver, cfg2.planner, p_scen)
+    third.plan(ds[:2])
+    assert third.solved == 2 and third.shared_hits == 0
+    pool.clear_shared_plans()
+
+
+def test_a_full_plan_store_drops_its_older_half(monkeypatch):
+    pool.clear_shared_plans()
+    monkeypatch.setattr(pool, "SHARED_MAX_PLANS", 8)
+    cfg = compose_cfg("solver.processes=1")
+    _, _, ds = _decisions(12, seed=3)
+    p = pool.DecisionPool(cfg.solver, cfg.planner, scenario.build(cfg.scenario, cfg.robot))
+    plans, _ = p.plan(ds[:6])
+    p.plan(ds[6:])
+    assert len(p.cache) <= 8
+    again, hit = p.plan(ds[:6])  # some were dropped: solved again, same plans, still repeats of this run
+    assert hit.all() and _same(plans, again)
+    pool.clear_shared_plans()
+
+
+def test_pools_of_a_process_share_their_worker_processes():
+    """A sweep's cells reuse one set of workers; a broken pool is replaced, not reused."""
+    pool.shutdown_executors()
+    pool.clear_shared_plans()
+    cfg, p1, ds = _decisions(16, seed=3)
+    p1.plan(ds)
+    ex = p1._executor
+    pids = set(ex._processes)
+    p1.close()
+    assert pool.shared_executor(p1.n_procs, cfg.solver) is ex and len(pids) == p1.n_procs
+    pool.clear_shared_plans()
+    _, p2, ds2 = _decisions(16, seed=4)
+    p2.plan(ds2)
+    assert p2._executor is ex and set(ex._processes) == pids  # no new spawn
+    p2.close()
+    pool.drop_executor(p2.n_procs, cfg.solver)
+    assert pool.shared_executor(p2.n_procs, cfg.solver) is not ex
+    pool.shutdown_executors()

@@ -1,0 +1,47 @@
+"""simulate.build: one engine per process for the cells of a sweep."""
+
+from __future__ import annotations
+
+from conftest import compose_cfg
+from hrcsim.planning import pool
+from hrcsim.run import population, simulate
+
+
+def _cfg(*overrides):
+    return compose_cfg("dynamics=event", "solver.processes=1", "n_humans=6", *overrides)
+
+
+def test_cells_that_differ_in_per_episode_data_share_an_engine():
+    simulate._ENGINES.clear()
+    a = simulate.build(_cfg("human.p_follow=0.3", "human.p_error=0.8"))[1]
+    b = simulate.build(_cfg("human.p_follow=0.9", "human.p_error=0.1", "human.speed=0.7", "planner=nonadaptive_e0"))[1]
+    assert a is b
+    assert simulate.build(_cfg("human.p_reject=0.2"))[1] is not a  # a constant of the human model
+    assert simulate.build(_cfg("dynamics.kinematics=nominal"))[1] is not a
+    assert simulate.build(_cfg("robot.sa_dwell_s=5"))[1] is not a
+    assert len(simulate._ENGINES) <= simulate.ENGINES_KEPT
+
+
+def test_a_reused_engine_gives_the_records_of_a_fresh_one():
+    cfg = _cfg("human.p_follow=0.6", "human.p_error=0.4")
+    cell = population.cell_from_config(cfg.human, cfg.planner)
+    simulate._ENGINES.clear()
+    pool.clear_shared_plans()
+    fresh = simulate.simulate(cfg, [cell], 6).episodes
+    other = _cfg("human.p_follow=0.9", "human.p_error=0.8")
+    simulate.simulate(other, [population.cell_from_config(other.human, other.planner)], 6)
+    again = simulate.simulate(cfg, [cell], 6).episodes
+    cols = [c for c in fresh.columns if c != "cache_hits"]
+    assert fresh[cols].equals(again[cols])
+
+
+def test_only_the_first_run_of_an_engine_at_a_batch_shape_reports_compilation():
+    cfg = _cfg("human.p_follow=0.6", "human.p_error=0.4", "batch_size=3")
+    cell = population.cell_from_config(cfg.human, cfg.planner)
+    simulate._ENGINES.clear()
+    first = simulate.simulate(cfg, [cell], 6).timing  # two batches of 3: the second is not compilation
+    again = simulate.simulate(cfg, [cell], 6).timing  # the same engine and shape, already compiled
+    assert first.compile_s > 0 and first.stepping_s > 0
+    assert again.compile_s == 0.0 and again.stepping_s > 0
+    other = simulate.simulate(_cfg("batch_size=2"), [cell], 2).timing  # a new batch shape compiles anew
+    assert other.compile_s > 0
