@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from hrcsim.errors import UserError
 from hrcsim.model import scenario as scenario_mod
 from hrcsim.model import task
 from hrcsim.planning.planner import ASSIGN_WHEN, KEEP_STARTABLE, ROBOT_SWITCH
@@ -61,7 +62,7 @@ def _check_sim2022(e: list, s, stocks: bool) -> None:
                 e.append(f"scenario.human_stock={s.human_stock!r}: the pattern needs {k} {c} blocks")
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError):
     """A config value outside what the model allows."""
 
 

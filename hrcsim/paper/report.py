@@ -49,6 +49,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from hrcsim.errors import UserError
 from hrcsim.run import manifest
 from hrcsim import stats
 from hrcsim.paper import cells as study, sweep
@@ -112,7 +113,7 @@ FINDING_SHORT = (
 )
 
 
-class ReportError(ValueError):
+class ReportError(UserError):
     pass
 
 

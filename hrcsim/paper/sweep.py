@@ -43,6 +43,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hrcsim.errors import UserError
+
 RESOLVER = "hrcsim_cell"
 SPEC_KEYS = ("description", "overrides", "params", "grids")
 # Keys already spelt out in every cell name.
@@ -55,7 +57,7 @@ NOT_NAMED = {"out", "quiet", "batch_size", "devices", "solver.processes", "solve
 SWEEP_JSON = "sweep.json"
 
 
-class SweepError(ValueError):
+class SweepError(UserError):
     """A sweep file or a sweep command line that cannot be run."""
 
 

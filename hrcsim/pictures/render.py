@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hrcsim.errors import UserError
+
 GL_BACKENDS = ("egl", "osmesa")
 # A real (tiny) render: some backends make a context yet cannot render with it.
 _PROBE = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); r = mujoco.Renderer(m, 8, 8); "
@@ -60,7 +62,7 @@ CAPTION_LINES = 10  # room for this many caption lines under the close-up
 STEP_HOLD_S = 1e-6  # tolerance on logged times
 
 
-class RenderError(RuntimeError):
+class RenderError(UserError):
     """Rendering cannot run (no GL backend, bad input); the CLI prints it without a traceback."""
 
 

@@ -20,10 +20,11 @@ from typing import Callable
 
 import pandas as pd
 
+from hrcsim.errors import UserError
 from hrcsim.model.task import COLORS, N_SPOTS, SPOTS_PER_WORKSPACE, N_WORKSPACES
 
 
-class StudyDataError(ValueError):
+class StudyDataError(UserError):
     """A study file is missing, malformed or inconsistent."""
 
 
