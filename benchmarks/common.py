@@ -36,10 +36,10 @@ def compose(*overrides: str):
     from hydra import initialize_config_dir
     from omegaconf import OmegaConf
 
-    from hrcsim import cli, config, validate
+    from hrcsim import config, validate
 
     config.register()
-    with initialize_config_dir(config_dir=cli.conf_dir(), version_base="1.3"):
+    with initialize_config_dir(config_dir=config.conf_dir(), version_base="1.3"):
         cfg = hydra_compose(config_name="config", overrides=list(overrides))
     obj = OmegaConf.to_object(cfg)
     validate.check(obj)
@@ -48,9 +48,9 @@ def compose(*overrides: str):
 
 def dynamics_options() -> list[str]:
     """Backend names the config group ``dynamics`` offers (one yaml file each)."""
-    from hrcsim import cli
+    from hrcsim import config
 
-    return sorted(p.stem for p in (Path(cli.conf_dir()) / "dynamics").glob("*.yaml"))
+    return sorted(p.stem for p in (Path(config.conf_dir()) / "dynamics").glob("*.yaml"))
 
 
 def population(cfg, kind: str, n: int):

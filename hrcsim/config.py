@@ -8,10 +8,20 @@ checks value ranges before any simulation starts.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Optional
 
 from omegaconf import MISSING
+
+CONF_ENV = "HRCSIM_CONF"  # a folder to read the configs from instead of the package's
+
+
+def conf_dir() -> str:
+    """The Hydra config folder: ``$HRCSIM_CONF`` or the package's ``hrcsim/conf``."""
+    env = os.environ.get(CONF_ENV)
+    return str(Path(env).resolve()) if env else str(Path(__file__).resolve().parent / "conf")
 
 
 @dataclass

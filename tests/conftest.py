@@ -6,7 +6,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from hrcsim import cli, config
+from hrcsim import config
 from hrcsim.pictures import render
 
 # MuJoCo fixes its GL backend when it is first imported (by any test module):
@@ -27,7 +27,7 @@ def compose_cfg(*overrides: str):
     if not any(o.startswith(("dynamics=", "dynamics/")) for o in overrides):
         overrides = ("dynamics=event", *overrides)
     config.register()
-    with initialize_config_dir(config_dir=cli.conf_dir(), version_base="1.3"):
+    with initialize_config_dir(config_dir=config.conf_dir(), version_base="1.3"):
         cfg = compose(config_name="config", overrides=list(overrides))
     return OmegaConf.to_object(cfg)
 

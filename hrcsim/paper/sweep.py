@@ -1,4 +1,4 @@
-"""``hrcsim sweep FILE [overrides]``: the cells of a sweep file through Hydra's multirun.
+"""Sweep files and their cells: what ``hrcsim sweep FILE`` runs (the driver is ``hrcsim.app.sweep``).
 
 A sweep file (``sweeps/*.yaml``) names Hydra overrides:
 
@@ -32,14 +32,8 @@ stderr; ``DIR/sweep.json`` records the cells and the wall time.
 
 from __future__ import annotations
 
-import itertools
-import json
 import math
-import os
 import re
-import sys
-import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -143,17 +137,10 @@ def register_resolver() -> None:
 register_resolver()
 
 
-def task_cell(cfg) -> None:
-    """The Hydra task of a sweep's cells: ``hrcsim run``'s task (skip if verified, else run)."""
-    from hrcsim import cli
-
-    cli.task_run(cfg)
-
-
 # --- sweep files -----------------------------------------------------------------------------
 
 
-def _hydra_value(v) -> str:
+def hydra_value(v) -> str:
     """A YAML value as the value part of a Hydra override."""
     if v is None:
         return "null"
@@ -162,9 +149,9 @@ def _hydra_value(v) -> str:
     if isinstance(v, (int, float)):
         return repr(v)
     if isinstance(v, dict):
-        return "{" + ",".join(f"{k}:{_hydra_value(x)}" for k, x in v.items()) + "}"
+        return "{" + ",".join(f"{k}:{hydra_value(x)}" for k, x in v.items()) + "}"
     if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_hydra_value(x) for x in v) + "]"
+        return "[" + ",".join(hydra_value(x) for x in v) + "]"
     s = str(v)
     if re.fullmatch(r"[A-Za-z0-9_.+\-/:]*", s) and s:
         return s
@@ -175,10 +162,10 @@ def _sweep_override(key: str, v) -> str:
     if isinstance(v, (list, tuple)):
         if not v:
             raise SweepError(f"{key}: an empty list sweeps nothing")
-        return f"{key}=" + ",".join(_hydra_value(x) for x in v)
+        return f"{key}=" + ",".join(hydra_value(x) for x in v)
     if isinstance(v, str):
         return f"{key}={v}"  # Hydra's own syntax: 0.1,0.4 or range(...) or one value
-    return f"{key}={_hydra_value(v)}"
+    return f"{key}={hydra_value(v)}"
 
 
 @dataclass
@@ -223,7 +210,7 @@ def load_spec(path) -> Spec:
     if isinstance(ov, list):
         fixed = [str(o) for o in ov]
     else:
-        fixed = [f"{k}={_hydra_value(v)}" for k, v in _mapping(f"{path}: overrides", ov).items()]
+        fixed = [f"{k}={hydra_value(v)}" for k, v in _mapping(f"{path}: overrides", ov).items()]
     params = [_sweep_override(k, v) for k, v in _mapping(f"{path}: params", raw.get("params")).items()]
     grids_raw = raw.get("grids")
     if grids_raw is None:
@@ -336,7 +323,7 @@ def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Ce
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    from hrcsim import cli, config, validate
+    from hrcsim import config, validate
     from hrcsim.run import manifest
 
     config.register()
@@ -349,7 +336,7 @@ def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Ce
     varying = _varying(all_jobs)
     cells: list[Cell] = []
     errors: dict[str, list[str]] = {}  # message -> the cells that have it
-    with initialize_config_dir(config_dir=cli.conf_dir(), version_base="1.3"):
+    with initialize_config_dir(config_dir=config.conf_dir(), version_base="1.3"):
         compose_job = _Composer()
         hydra_ov = [o for o in all_jobs[0] if _is_hydra(o)]
         if hydra_ov:
@@ -396,201 +383,3 @@ def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Ce
             )
         seen[c.name] = c
     return grids, list(seen.values()), varying
-
-
-# --- progress --------------------------------------------------------------------------------
-
-
-def _fmt_s(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
-
-
-class Progress(threading.Thread):
-    """Watches the cells' manifests and prints cells done, episodes per second and an ETA."""
-
-    def __init__(self, root: Path, cells: list[Cell], resumed: set, every_s: float = 30.0, poll_s: float = 1.0,
-                 stream=None):
-        super().__init__(daemon=True)
-        self.root, self.cells, self.resumed = root, cells, set(resumed)
-        self.every_s, self.poll_s = every_s, poll_s
-        self.stream = stream or sys.stderr
-        self.t0 = time.time()
-        self.done: set[str] = set()
-        self._halt = threading.Event()
-        self._last = 0.0
-
-    def _scan(self) -> None:
-        for c in self.cells:
-            if c.name in self.done or c.name in self.resumed:
-                continue
-            p = self.root / c.name / "manifest.json"
-            try:
-                if p.stat().st_mtime < self.t0 - 1:
-                    continue
-                m = json.loads(p.read_text())
-            except (OSError, ValueError):
-                continue
-            if m.get("config_hash") == c.config_hash:
-                self.done.add(c.name)
-
-    def line(self) -> str:
-        total = len(self.cells)
-        n_done = len(self.done) + len(self.resumed)
-        eps = sum(c.n_humans for c in self.cells if c.name in self.done)
-        left = sum(c.n_humans for c in self.cells if c.name not in self.done and c.name not in self.resumed)
-        dt = time.time() - self.t0
-        rate = eps / dt if dt > 0 else 0.0
-        eta = left / rate if rate > 0 else float("nan") if left else 0.0
-        return (
-            f"[sweep] cells {n_done}/{total} done ({len(self.done)} computed, {len(self.resumed)} resumed), "
-            f"{eps} episodes in {_fmt_s(dt)}, {rate:.2f} episodes/s, ETA {_fmt_s(eta)}"
-        )
-
-    def tick(self, force: bool = False) -> None:
-        before = len(self.done)
-        self._scan()
-        now = time.time()
-        if force or len(self.done) != before or now - self._last >= self.every_s:
-            self._last = now
-            print(self.line(), file=self.stream, flush=True)
-
-    def run(self) -> None:
-        while not self._halt.wait(self.poll_s):
-            self.tick()
-
-    def stop(self) -> None:
-        self._halt.set()
-        self.join(timeout=5)
-        self._scan()
-
-
-# --- the command -----------------------------------------------------------------------------
-
-
-USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [hydra overrides]
-
-  FILE        a sweep file, e.g. sweeps/paper_tables.yaml
-  out=DIR     the sweep folder (default results/sweeps/<file>_n<N>); re-run to resume
-  --dry-run   list the cells, which are done, and the Hydra multiruns; run nothing
-  overrides   key=value for every cell (key=a,b sweeps); hydra/launcher=local for
-              local joblib processes (hydra.launcher.n_jobs=K)
-"""
-
-
-def _write_json(path: Path, d: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(d, indent=1, default=str) + "\n")
-    os.replace(tmp, path)
-
-
-def _launch(overrides: list[str]) -> None:
-    """One Hydra multirun of ``task_cell`` with these overrides, in this process."""
-    import hydra
-    from hydra.core.global_hydra import GlobalHydra
-
-    from hrcsim import cli
-
-    GlobalHydra.instance().clear()
-    argv = sys.argv
-    sys.argv = ["hrcsim sweep", "--multirun", *overrides]
-    try:
-        hydra.main(config_path=cli.conf_dir(), config_name="config", version_base="1.3")(task_cell)()
-    finally:
-        sys.argv = argv
-        GlobalHydra.instance().clear()
-
-
-def main(args: list[str]) -> int:
-    from hrcsim import cli
-    from hrcsim.run import manifest
-
-    if not args or args[0] in ("-h", "--help", "help"):
-        print(USAGE)
-        return 0
-    dry = "--dry-run" in args
-    args = [a for a in args if a not in ("--dry-run", "-m", "--multirun")]
-    file, rest = args[0], args[1:]
-    if file.startswith("-") or "=" in file:
-        cli._fail(f"sweep: the first argument must be a sweep file, not {file!r}\n{USAGE}")
-    out = None
-    overrides = []
-    for o in rest:
-        if o.startswith("-"):
-            cli._fail(f"sweep: unknown option {o!r}\n{USAGE}")
-        k = o.split("=", 1)[0].lstrip("+")
-        if k in ("out", "hydra.sweep.dir"):
-            out = o.split("=", 1)[1] if "=" in o else ""
-        elif k == "hydra.sweep.subdir":
-            cli._fail("sweep: the cell folders are named by hrcsim sweep; hydra.sweep.subdir cannot be set")
-        else:
-            overrides.append(o)
-    try:
-        spec = load_spec(file)
-        grids, cells, varying = plan(spec, overrides)
-    except SweepError as exc:
-        cli._fail(str(exc))
-    ns = sorted({c.n_humans for c in cells})
-    root = Path(out) if out else Path("results") / "sweeps" / (f"{spec.name}_n{ns[0]}" if len(ns) == 1 else spec.name)
-    root = root.resolve()
-    done = {c.name for c in cells if manifest.verify(root / c.name, c.config_hash)}
-    subdir = "${" + RESOLVER + ":" + ",".join(varying) + "}"
-    extra = [f"hydra.sweep.dir={_hydra_value(str(root))}", f"hydra.sweep.subdir={subdir}"]
-    print(
-        f"hrcsim sweep {spec.name}: {len(cells)} cells in {len(grids)} multirun(s) -> {root}"
-        + (f"; {len(done)} already done, skipped" if done else ""),
-        flush=True,
-    )
-    if dry:
-        for c in cells:
-            print(f"  {'done ' if c.name in done else 'to do'}  {c.name:40s} {' '.join(c.overrides)}")
-        for g in grids:
-            print("  multirun: " + " ".join(g + extra))
-        return 0
-    root.mkdir(parents=True, exist_ok=True)
-    record = {
-        "sweep": spec.name,
-        "file": str(Path(file).resolve()),
-        "description": spec.description,
-        "command": ["hrcsim", "sweep", *([file] + rest)],
-        "multiruns": grids,
-        "varying": varying,
-        "cells": [{"name": c.name, "config_hash": c.config_hash, "overrides": c.overrides, "n_humans": c.n_humans}
-                  for c in cells],
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "status": "running",
-        "resumed": sorted(done),
-    }
-    _write_json(root / SWEEP_JSON, record)
-    progress = Progress(root, cells, done)
-    progress.start()
-    t0 = time.time()
-    status = "failed"
-    try:
-        for g in grids:
-            _launch(g + extra)
-        status = "finished"
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    finally:
-        progress.stop()
-        ok = [c.name for c in cells if manifest.verify(root / c.name, c.config_hash)]
-        missing = [c.name for c in cells if c.name not in ok]
-        if status == "finished" and missing:
-            status = "incomplete"
-        wall = time.time() - t0
-        record.update(
-            status=status, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_s=round(wall, 1),
-            computed=sorted(progress.done), missing=missing,
-        )
-        _write_json(root / SWEEP_JSON, record)
-        print(progress.line(), file=sys.stderr, flush=True)
-        print(
-            f"hrcsim sweep {spec.name}: {status} in {_fmt_s(wall)} ({wall:.1f} s); {len(ok)}/{len(cells)} cells "
-            f"verified" + (f"; missing: {', '.join(missing)}" if missing else "") + f"\n  hrcsim report {root}",
-            flush=True,
-        )
-    return 0 if not missing else 1

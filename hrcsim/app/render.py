@@ -1,0 +1,56 @@
+"""``hrcsim render``: one episode of the configured cell as a Gantt chart, beliefs, action log and
+room pictures (docs/render.md)."""
+
+from __future__ import annotations
+
+from hrcsim.app.configs import prepare
+from hrcsim.app.run import out_dir
+
+
+def run_render(cfg) -> None:
+    obj = prepare(cfg)
+    pictures = obj.render.frames or obj.render.gif
+    from hrcsim.pictures import render
+
+    backend = render.select_gl_backend() if pictures else ""  # before mujoco is imported: GL is fixed then
+    import numpy as np
+
+    from hrcsim.model import scenario
+    from hrcsim.pictures import timeline
+    from hrcsim.run import population, results, simulate
+
+    cell = population.cell_from_config(obj.human, obj.planner)
+    k = int(obj.episode_index)
+    table = population.EpisodeTable(cell=np.array([0]), index=np.array([k]), cells=(cell,))
+    r = simulate.simulate(obj, [cell], progress=None, table=table)
+    out = out_dir(obj)
+    out.mkdir(parents=True, exist_ok=True)
+    e = r.episodes.iloc[0]
+    title = (
+        f"episode {k} (seed {obj.seed}): p_follow {cell.p_follow}, p_error {cell.p_error}, {cell.planner}, "
+        f"pattern {obj.scenario.pattern}, {obj.dynamics.name} - {e.status}, makespan {e.t_end:.0f} s, "
+        f"errors {e.n_human_errors}, assigned to human {e.n_assigned_to_human}"
+    )
+    timeline.gantt(r.actions, title, out / "gantt.png")
+    timeline.beliefs(r.trajectories, e, out / "beliefs.png")
+    acts = r.actions.assign(action=[timeline.label(a, b) for a, b in zip(r.actions.agent, r.actions.act)])
+    acts.to_csv(out / "actions.csv", index=False)
+    results.write_parquet(r.episodes, out / "episodes.parquet")
+    print(title)
+    for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet"):
+        print(f"  wrote {out / name}")
+    if not pictures:
+        return
+    scen = scenario.build(obj.scenario, obj.robot, float(obj.planner.assumed_human_speed))
+    pics = render.render_episode(
+        r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
+        robot_speed=getattr(obj.dynamics, "robot_speed_mps", None),
+        red_light_zone_m=getattr(obj.dynamics, "red_light_zone_m", None),
+    )
+    period = pics.times[1] - pics.times[0] if len(pics.times) > 1 else 0.0
+    print(f"  rendered {len(pics.times)} frames every {period:.2f} s of sim time up to {pics.times[-1]:.1f} s "
+          f"(MuJoCo renderer, MUJOCO_GL={pics.backend or 'default'})")
+    if pics.frames:
+        print(f"  wrote {out / 'frames'}/frame_0000.png .. {pics.frames[-1].name}")
+    if pics.gif:
+        print(f"  wrote {pics.gif}")

@@ -1,0 +1,26 @@
+"""``hrcsim report DIR``: the tables, findings and figures of a sweep folder."""
+
+from __future__ import annotations
+
+import sys
+
+from hrcsim.paper import report as paper_report
+
+VERDICT = {True: "Reproduced", False: "Not reproduced", None: "Not testable"}
+
+
+def run_report(root: str, out: str | None = None, figures: bool = True) -> dict:
+    """Build the report of the sweep folder ``root`` into ``out`` (default: ``root``) and say what it wrote."""
+    r = paper_report.build(root, out, figures)
+    col = r["collection"]
+    print(f"hrcsim report: {len(col.cells)} cells from {col.root}"
+          + (f" in {len(col.groups)} groups, reported apart" if len(col.groups) > 1 else ""))
+    for f, why in col.skipped:
+        print(f"  left out {f}: {why}", file=sys.stderr)
+    for f, kept in col.duplicates:
+        print(f"  left out {f}: same config as {kept}", file=sys.stderr)
+    for ok, text in r["findings"]:
+        print(f"  {VERDICT[ok]:15s} {text.split('. Ours')[0].split(':')[0]}")
+    for p in r["written"].values():
+        print(f"  wrote {p}")
+    return r

@@ -1,0 +1,136 @@
+"""``hrcsim run``: one cell of N synthetic humans (or the study population), summary and Parquet."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from hrcsim import stats
+from hrcsim.app.configs import prepare
+from hrcsim.model import task
+from hrcsim.run import manifest, population, results, simulate
+
+SUMMARY_METRICS = ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan")
+
+
+def progress(done, total, elapsed):
+    """One progress line on stderr: episodes done, rate and ETA."""
+    rate = done / elapsed if elapsed > 0 else float("nan")
+    eta = (total - done) / rate if rate > 0 else float("nan")
+    print(f"  {done}/{total} episodes, {rate:.1f} episodes/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+
+
+def timing_line(r) -> str:
+    """Where a run's wall time went, and how many decisions were solved or cached."""
+    t = r.timing
+    return (
+        f"wall {t.total_s:.1f} s: stepping {t.stepping_s:.1f} s, planning {t.planning_s:.1f} s, "
+        f"transfer {t.transfer_s:.2f} s, compile {t.compile_s:.1f} s, rest {t.rest_s:.1f} s; "
+        f"{t.rounds} rounds, {t.decisions} decisions, {r.pool['solved']} solved, "
+        f"{r.pool['cache_hits']} cache hits; {r.sharding.get('devices', 1)} device(s)"
+    )
+
+
+def written(result) -> list[Path]:
+    """The Parquet files a streamed run wrote (episodes, trajectories, actions)."""
+    return [Path(result.files[k]) for k in ("episodes", "trajectories", "actions") if k in result.files]
+
+
+def out_dir(obj) -> Path:
+    """``out``, or Hydra's run folder when ``out`` is not set."""
+    if obj.out:
+        return Path(obj.out)
+    from hydra.core.hydra_config import HydraConfig
+
+    return Path(HydraConfig.get().runtime.output_dir)
+
+
+def cell_dir(obj) -> Path:
+    """The folder of this cell: ``out``, or Hydra's job folder; in a multirun, ``out/<job subdir>``."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if obj.out and HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        return Path(obj.out) / Path(HydraConfig.get().runtime.output_dir).name
+    return out_dir(obj)
+
+
+def job_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+
+
+def simulate_to(obj, cells, n, out: Path):
+    """``simulate`` streaming its records to ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    return simulate.simulate(obj, cells, n, progress=None if obj.quiet else progress, stream=out)
+
+
+def run_cell(cfg) -> None:
+    """Run the configured cell into its folder, unless a verified manifest says it is done."""
+    obj = prepare(cfg)
+    out = cell_dir(obj)
+    cfg_dict = manifest.config_dict(cfg)
+    verdict = manifest.verify(out, manifest.config_hash(cfg_dict))
+    if verdict.ok:
+        print(f"hrcsim run: {out} is complete (manifest verified), skipped")
+        return
+    if verdict.manifest is not None or verdict.reason != "no manifest":
+        print(f"hrcsim run: recomputing {out}: {verdict.reason}")
+    manifest.clear(out)
+    t0 = time.perf_counter()
+    manifest.code_record()  # the source as loaded, before a long simulation
+    if obj.population.kind == "study":
+        return _run_study_population(obj, cfg_dict, out, t0)
+    cell = population.cell_from_config(obj.human, obj.planner)
+    print(
+        f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
+        f"pattern={obj.scenario.pattern} dynamics={obj.dynamics.name} N={obj.n_humans} seed={obj.seed}"
+    )
+    r = simulate_to(obj, [cell], obj.n_humans, out)
+    df = r.episodes
+    for metric in SUMMARY_METRICS:
+        print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
+    counts = df.status.value_counts()
+    print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in task.STATUS_NAMES[1:]))
+    print("  " + timing_line(r))
+    paths = written(r)
+    for p in paths:
+        print(f"  wrote {p}")
+    m = manifest.write(
+        out, cfg_dict, paths, cell=asdict(cell), overrides=job_overrides(),
+        wall_s=round(time.perf_counter() - t0, 3),
+        extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}, "sharding": r.sharding},
+    )
+    print(f"  wrote {m}")
+
+
+def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
+    """``population=study``: humans fitted to the real sessions, per pattern, compared with them."""
+    from hrcsim.userstudy import compare
+
+    print(
+        f"hrcsim run: population=study ({compare.study_dir(obj)}), planner={obj.planner.name}, "
+        f"patterns={list(obj.population.patterns)}, N={obj.n_humans} per pattern, robot.durations="
+        f"{obj.robot.durations}, seed={obj.seed}"
+    )
+    episodes, traj, cmp = compare.run(obj, obj.planner, progress=None if obj.quiet else progress)
+    table = compare.markdown(cmp)
+    print(table)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [
+        results.write_parquet(episodes, out / "episodes.parquet"),
+        results.write_parquet(traj, out / "trajectories.parquet"),
+        results.write_parquet(cmp, out / "study_comparison.parquet"),
+    ]
+    (out / "study_comparison.md").write_text(
+        "# Simulated study population vs the real dev sessions\n\n" + table + "\n"
+    )
+    for p in paths:
+        print(f"  wrote {p}")
+    m = manifest.write(out, cfg_dict, paths, cell={"population": "study"}, overrides=job_overrides(),
+                       wall_s=round(time.perf_counter() - t0, 3))
+    print(f"  wrote {m}")

@@ -1,0 +1,35 @@
+"""``hrcsim study``: the paper's 9 human cells x 3 planners in one batch, printed as tables."""
+
+from __future__ import annotations
+
+from hrcsim.app.configs import compose_planner, prepare
+from hrcsim.app.run import out_dir, simulate_to, timing_line, written
+from hrcsim.paper import cells as paper_cells
+
+TABLES = (
+    ("n_human_errors", "Mean human errors [95% CI]", 2),
+    ("n_assigned_to_human", "Mean subtasks assigned to the human [95% CI]", 2),
+    ("makespan", "Mean makespan, s [95% CI]", 0),
+)
+
+
+def run_study(cfg) -> None:
+    obj = prepare(cfg)
+    planners = {name: compose_planner(name) for name in obj.study.planners}
+    cells = paper_cells.cells(obj.study, planners, obj.human)
+    print(
+        f"hrcsim study: {len(cells)} cells x {obj.n_humans} humans, pattern={obj.scenario.pattern}, "
+        f"dynamics={obj.dynamics.name}, seed={obj.seed}",
+        flush=True,
+    )
+    r = simulate_to(obj, cells, obj.n_humans, out_dir(obj))
+    df = r.episodes
+    print()
+    for metric, title, digits in TABLES:
+        print(paper_cells.markdown(paper_cells.table(df, metric, digits), title))
+        print()
+    counts = df.status.value_counts()
+    print("status: " + ", ".join(f"{k}={int(v)}" for k, v in counts.items()))
+    print(timing_line(r))
+    for p in written(r):
+        print(f"wrote {p}")

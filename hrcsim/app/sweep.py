@@ -1,0 +1,189 @@
+"""``hrcsim sweep FILE``: every cell of a sweep file through Hydra's multirun, resumable.
+
+The sweep file, its cells and their names are ``hrcsim.paper.sweep``'s; this module runs
+them: one Hydra multirun per grid of the task it is given (``hrcsim run``'s cell task),
+progress on stderr, ``sweep.json`` with the cells and the wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+from hrcsim.app.run import run_cell
+from hrcsim.config import conf_dir
+from hrcsim.paper.sweep import RESOLVER, SWEEP_JSON, Cell, hydra_value, load_spec, plan
+from hrcsim.run import manifest
+
+PROGRESS_EVERY_S = 30.0  # a progress line at least this often
+PROGRESS_POLL_S = 1.0  # how often the cells' manifests are looked at
+
+
+def _fmt_s(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
+
+
+class Progress(threading.Thread):
+    """Watches the cells' manifests and prints cells done, episodes per second and an ETA."""
+
+    def __init__(self, root: Path, cells: list[Cell], resumed: set, every_s: float = PROGRESS_EVERY_S,
+                 poll_s: float = PROGRESS_POLL_S, stream=None):
+        super().__init__(daemon=True)
+        self.root, self.cells, self.resumed = root, cells, set(resumed)
+        self.every_s, self.poll_s = every_s, poll_s
+        self.stream = stream or sys.stderr
+        self.t0 = time.time()
+        self.done: set[str] = set()
+        self._halt = threading.Event()
+        self._last = 0.0
+
+    def _scan(self) -> None:
+        for c in self.cells:
+            if c.name in self.done or c.name in self.resumed:
+                continue
+            p = self.root / c.name / "manifest.json"
+            try:
+                if p.stat().st_mtime < self.t0 - 1:
+                    continue
+                m = json.loads(p.read_text())
+            except (OSError, ValueError):
+                continue
+            if m.get("config_hash") == c.config_hash:
+                self.done.add(c.name)
+
+    def line(self) -> str:
+        total = len(self.cells)
+        n_done = len(self.done) + len(self.resumed)
+        eps = sum(c.n_humans for c in self.cells if c.name in self.done)
+        left = sum(c.n_humans for c in self.cells if c.name not in self.done and c.name not in self.resumed)
+        dt = time.time() - self.t0
+        rate = eps / dt if dt > 0 else 0.0
+        eta = left / rate if rate > 0 else float("nan") if left else 0.0
+        return (
+            f"[sweep] cells {n_done}/{total} done ({len(self.done)} computed, {len(self.resumed)} resumed), "
+            f"{eps} episodes in {_fmt_s(dt)}, {rate:.2f} episodes/s, ETA {_fmt_s(eta)}"
+        )
+
+    def tick(self, force: bool = False) -> None:
+        before = len(self.done)
+        self._scan()
+        now = time.time()
+        if force or len(self.done) != before or now - self._last >= self.every_s:
+            self._last = now
+            print(self.line(), file=self.stream, flush=True)
+
+    def run(self) -> None:
+        while not self._halt.wait(self.poll_s):
+            self.tick()
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=5)
+        self._scan()
+
+
+def _write_json(path: Path, d: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(d, indent=1, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def task_cell(cfg) -> None:
+    """The Hydra task of a sweep's cells when none is given: ``hrcsim run``'s."""
+    run_cell(cfg)
+
+
+def _launch(overrides: list[str], task) -> None:
+    """One Hydra multirun of ``task`` with these overrides, in this process."""
+    import hydra
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    argv = sys.argv
+    sys.argv = ["hrcsim sweep", "--multirun", *overrides]
+    try:
+        hydra.main(config_path=conf_dir(), config_name="config", version_base="1.3")(task)()
+    finally:
+        sys.argv = argv
+        GlobalHydra.instance().clear()
+
+
+def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool = False, task=task_cell,
+              command: list[str] | None = None) -> str:
+    """Run (or with ``dry``, list) the cells of the sweep file ``file``; the sweep's status.
+
+    ``task`` is the Hydra task each cell runs (a module-level function: the launcher may
+    pickle it). A cell whose manifest verifies is skipped, so re-running resumes.
+    """
+    spec = load_spec(file)
+    grids, cells, varying = plan(spec, overrides)
+    ns = sorted({c.n_humans for c in cells})
+    root = Path(out) if out else Path("results") / "sweeps" / (f"{spec.name}_n{ns[0]}" if len(ns) == 1 else spec.name)
+    root = root.resolve()
+    done = {c.name for c in cells if manifest.verify(root / c.name, c.config_hash)}
+    subdir = "${" + RESOLVER + ":" + ",".join(varying) + "}"
+    extra = [f"hydra.sweep.dir={hydra_value(str(root))}", f"hydra.sweep.subdir={subdir}"]
+    print(
+        f"hrcsim sweep {spec.name}: {len(cells)} cells in {len(grids)} multirun(s) -> {root}"
+        + (f"; {len(done)} already done, skipped" if done else ""),
+        flush=True,
+    )
+    if dry:
+        for c in cells:
+            print(f"  {'done ' if c.name in done else 'to do'}  {c.name:40s} {' '.join(c.overrides)}")
+        for g in grids:
+            print("  multirun: " + " ".join(g + extra))
+        return "dry-run"
+    root.mkdir(parents=True, exist_ok=True)
+    record = {
+        "sweep": spec.name,
+        "file": str(Path(file).resolve()),
+        "description": spec.description,
+        "command": command or ["hrcsim", "sweep", file, *overrides],
+        "multiruns": grids,
+        "varying": varying,
+        "cells": [{"name": c.name, "config_hash": c.config_hash, "overrides": c.overrides, "n_humans": c.n_humans}
+                  for c in cells],
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "status": "running",
+        "resumed": sorted(done),
+    }
+    _write_json(root / SWEEP_JSON, record)
+    progress = Progress(root, cells, done)
+    progress.start()
+    t0 = time.time()
+    status = "failed"
+    try:
+        for g in grids:
+            _launch(g + extra, task)
+        status = "finished"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    finally:
+        progress.stop()
+        ok = [c.name for c in cells if manifest.verify(root / c.name, c.config_hash)]
+        missing = [c.name for c in cells if c.name not in ok]
+        if status == "finished" and missing:
+            status = "incomplete"
+        wall = time.time() - t0
+        record.update(
+            status=status, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_s=round(wall, 1),
+            computed=sorted(progress.done), missing=missing,
+        )
+        _write_json(root / SWEEP_JSON, record)
+        print(progress.line(), file=sys.stderr, flush=True)
+        print(
+            f"hrcsim sweep {spec.name}: {status} in {_fmt_s(wall)} ({wall:.1f} s); {len(ok)}/{len(cells)} cells "
+            f"verified" + (f"; missing: {', '.join(missing)}" if missing else "") + f"\n  hrcsim report {root}",
+            flush=True,
+        )
+    return status
