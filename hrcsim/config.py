@@ -189,6 +189,9 @@ class PlannerConfig:
     # robot tells the human the rest at a later decision.
     assign_when: str = "feasible"
     assign_lag_s: float = 0.0
+    # The allocation of a non-adaptive planner (adaptive: false): spec = SPEC §6's costs with the fixed
+    # p_f, p_e; reference = the 2022 code's non-adaptive block (t_h; t_r (1 + x_human); no error term).
+    fixed_allocation: str = "spec"
 
 
 @dataclass

@@ -12,7 +12,7 @@ import math
 from hrcsim.errors import UserError
 from hrcsim.model import scenario as scenario_mod
 from hrcsim.model import task
-from hrcsim.planning.planner import ASSIGN_WHEN, KEEP_STARTABLE, ROBOT_SWITCH
+from hrcsim.planning.planner import ASSIGN_WHEN, FIXED_ALLOCATION, KEEP_STARTABLE, ROBOT_SWITCH
 from hrcsim.dynamics import kinematics
 
 PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
@@ -182,6 +182,8 @@ def check(cfg) -> None:
         e.append(f"planner.robot_switch={p.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
     if p.assign_when not in ASSIGN_WHEN:
         e.append(f"planner.assign_when={p.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
+    if p.fixed_allocation not in FIXED_ALLOCATION:
+        e.append(f"planner.fixed_allocation={p.fixed_allocation!r}: allowed: {list(FIXED_ALLOCATION)}")
     _nonneg(e, "planner.assign_lag_s", p.assign_lag_s)
 
     sv = cfg.solver

@@ -100,6 +100,7 @@ class Decision:
 KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
+FIXED_ALLOCATION = ("spec", "reference")
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,8 @@ class Rules:
     be assigned now. ``robot_switch``: the robot-side penalty of a spot
     assigned to the human (cv: c_v; tr_pf: t_r * p_f). ``correction_load``:
     pending corrections add to the robot's load in the allocation.
+    ``reference_fixed``: a non-adaptive decision's allocation is the 2022 code's
+    non-adaptive block (human t_h, robot t_r (1 + x_human), no p_e term).
     """
 
     keep_startable: str = "no_correction"
@@ -121,11 +124,13 @@ class Rules:
     assign_when: str = "feasible"
     assign_lag_s: float = 0.0
     release_on_selection: bool = False
+    reference_fixed: bool = False
 
     def key(self) -> bytes:
         return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
                 f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
-                f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}").encode()
+                f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}"
+                f"{int(self.reference_fixed)}").encode()
 
 
 DEFAULT_RULES = Rules()
@@ -314,6 +319,11 @@ def allocation_costs(inst: Instance, scale: int) -> tuple[np.ndarray, np.ndarray
     """
     x_robot = (inst.state == task.ASSIGNED_ROBOT_CORRECT).astype(float)
     x_human = (inst.state == task.ASSIGNED_HUMAN).astype(float)
+    if inst.rules.reference_fixed:  # the 2022 code's non-adaptive block: t_h; t_r (1 + x_human); no error term
+        ch = inst.dh.astype(float)
+        cr = inst.dr * (1.0 + x_human)
+        load = int(inst.dr[inst.corr].sum()) if inst.rules.correction_load else 0
+        return ch.astype(np.int64), cr.astype(np.int64), load
     ch = np.rint(inst.dh * inst.p_f + scale * (inst.c_f * (1.0 - inst.p_f) + inst.c_v * x_robot))
     if inst.rules.robot_switch == "tr_pf":  # the 2022 reference: t_r (1 + p_f x_human)
         cr = np.rint(inst.dr * (1.0 + inst.p_f * x_human) + scale * inst.p_e * inst.c_e)

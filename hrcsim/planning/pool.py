@@ -154,6 +154,9 @@ class DecisionPool:
         self.t_r = t_r.astype(float)
         self.c_f, self.c_v, self.c_e = planner_mod.costs(planner_cfg, float(t_h.max()), float(t_r.max()))
         self.rules = planner_mod.rules_from_config(planner_cfg, bool(getattr(scenario, "release_on_selection", False)))
+        # The rules of a non-adaptive episode's decisions (the view says which episodes are).
+        fixed = str(getattr(planner_cfg, "fixed_allocation", "spec"))
+        self.fixed_rules = replace(self.rules, reference_fixed=fixed == "reference")
 
     def decision(self, view, i: int, p_f: float, p_e: float) -> planner_mod.Decision:
         busy = np.zeros(task.N_SPOTS, np.int32)
@@ -173,7 +176,7 @@ class DecisionPool:
             c_f=self.c_f,
             c_v=self.c_v,
             c_e=self.c_e,
-            rules=self.rules,
+            rules=self.rules if bool(view.adaptive[i]) else self.fixed_rules,
         )
 
     def plan(self, ds: list[planner_mod.Decision]) -> tuple[list[planner_mod.Plan], np.ndarray]:

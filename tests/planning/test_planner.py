@@ -681,3 +681,23 @@ def test_reference_robot_switch_term(scen):
     assert cr[0] == round(inst.dr[0] * 1.5) and cr[1] == inst.dr[1]
     inst_cv = P.prepare(dataclasses.replace(d, rules=P.Rules()), SCALE)
     assert P.allocation_costs(inst_cv, SCALE)[1][0] == round(inst.dr[0] + SCALE * d.c_v)
+
+
+def test_reference_fixed_allocation_ignores_the_error_belief(scen):
+    """reference_fixed (the 2022 code's non-adaptive block): t_h for the human, t_r (1 + x_human) for
+    the robot, no p_e c_e term and no human-side switching penalty; the SPEC costs keep both."""
+    st = np.full(task.N_SPOTS, task.INITIAL)
+    st[0] = task.ASSIGNED_HUMAN
+    st[1] = task.ASSIGNED_ROBOT_CORRECT
+    d = dataclasses.replace(_crafted(scen, st, reference_fixed=True), p_f=1.0, p_e=0.35)
+    inst = P.prepare(d, SCALE)
+    ch, cr, _ = P.allocation_costs(inst, SCALE)
+    assert (ch == inst.dh).all()
+    assert cr[0] == 2 * inst.dr[0] and (cr[2:] == inst.dr[2:]).all()
+    for p_e in (0.0, 0.35, 1.0):  # the same allocation whatever the error belief
+        q = P.allocate(dataclasses.replace(d, p_e=p_e), SCALE)
+        assert (q == P.allocate(d, SCALE)).all()
+    spec = dataclasses.replace(d, rules=P.Rules())
+    ch_s, cr_s, _ = P.allocation_costs(P.prepare(spec, SCALE), SCALE)
+    assert ch_s[1] > ch[1] and (cr_s[2:] > cr[2:]).all()  # switching and error terms are SPEC's
+    assert P.cache_key(d, SCALE) != P.cache_key(spec, SCALE)

@@ -141,3 +141,26 @@ def test_pools_of_a_process_share_their_worker_processes():
     pool.drop_executor(p2.n_procs, cfg.solver)
     assert pool.shared_executor(p2.n_procs, cfg.solver) is not ex
     pool.shutdown_executors()
+
+
+def test_non_adaptive_episodes_get_the_fixed_allocation_rule():
+    """planner.fixed_allocation=reference (sim2022): with no error term, the two non-adaptive planners
+    plan alike and their episodes are the same; under SPEC's costs p_e = 0.35 changes them. An
+    adaptive episode of the same batch keeps the world's rules."""
+    from hrcsim.run import population, simulate
+
+    def episodes(fixed):
+        cfg = compose_cfg("scenario=sim2022", "dynamics=event", "solver.processes=1", "human.p_follow=0.3",
+                          "human.p_error=0.8", f"planner.fixed_allocation={fixed}")
+        cells = [population.Cell(p_follow=0.3, p_error=0.8, planner=name, adaptive=name == "adaptive",
+                                 fixed_p_f=1.0, fixed_p_e=pe)
+                 for name, pe in (("nonadaptive_e0", 0.0), ("nonadaptive_e035", 0.35), ("adaptive", 0.0))]
+        df = simulate.simulate(cfg, cells, 8).episodes
+        cols = ["n_human_errors", "n_assigned_to_human", "makespan"]
+        return [df[df.planner == c.planner][cols].reset_index(drop=True) for c in cells]
+
+    e0, e035, adaptive = episodes("reference")
+    assert e0.equals(e035)
+    s0, s035, s_adaptive = episodes("spec")
+    assert not s0.equals(s035)
+    assert adaptive.equals(s_adaptive)

@@ -33,3 +33,5 @@ dynamics:
 planner:
   robot_switch: tr_pf
   correction_load: false
+  # The non-adaptive planners: the 2022 code's only non-adaptive allocation (docs/model.md).
+  fixed_allocation: reference
