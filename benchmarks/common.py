@@ -24,7 +24,7 @@ from hrcsim.planning import pool as pool_mod
 
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / "results"
-MID_CELL = (0.6, 0.4, "adaptive")  # p_follow, p_error, planner of the single-cell population
+MID_CELL = "0.6,0.4,adaptive"  # p_follow,p_error,planner of the single-cell population
 
 
 # --------------------------------------------------------------------------- configs
@@ -53,14 +53,37 @@ def dynamics_options() -> list[str]:
     return sorted(p.stem for p in (Path(config.conf_dir()) / "dynamics").glob("*.yaml"))
 
 
+def compose_or_exit(*overrides: str):
+    """``compose``, or exit 2 with the first line of Hydra's or the validator's message."""
+    import sys
+
+    from hydra.errors import HydraException
+
+    from hrcsim.errors import UserError
+
+    try:
+        return compose(*overrides)
+    except (HydraException, UserError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"benchmarks: {msg}\n  dynamics backends in conf/dynamics: {dynamics_options()}", file=sys.stderr)
+        sys.exit(2)
+
+
+def cell_overrides(kind: str, cell: str = MID_CELL) -> list[str]:
+    """The overrides that make ``cell`` ("p_follow,p_error,planner") the config's cell (population ``cell`` only)."""
+    if kind != "cell":
+        return []
+    pf, pe, name = cell.split(",")
+    return [f"human.p_follow={pf}", f"human.p_error={pe}", f"planner={name}"]
+
+
 def population(cfg, kind: str, n: int):
     """(cells, humans per cell) of about ``n`` episodes.
 
     ``study``: the paper's 27 cells (3 p_follow x 3 p_error x 3 planners),
     max(1, n // 27) humans each (never more episodes than asked, so a size
     equal to the batch size fills one batch instead of padding a second one);
-    ``cell``: the single mid cell
-    p_follow=0.6, p_error=0.4, adaptive planner, ``n`` humans.
+    ``cell``: the config's own cell (``cell_overrides`` picks it), ``n`` humans.
     """
     from hrcsim.run import population as pop
     from hrcsim.paper import cells as study
@@ -70,11 +93,7 @@ def population(cfg, kind: str, n: int):
         cells = study.cells(cfg.study, planners, cfg.human)
         return cells, max(1, int(n) // len(cells))
     if kind == "cell":
-        pf, pe, name = MID_CELL
-        base = pop.cell_from_config(cfg.human, compose(f"planner={name}").planner)
-        from dataclasses import replace
-
-        return [replace(base, p_follow=pf, p_error=pe)], int(n)
+        return [pop.cell_from_config(cfg.human, cfg.planner)], int(n)
     raise ValueError(f"population {kind!r}: allowed: study, cell")
 
 
@@ -203,6 +222,13 @@ def git_state() -> dict:
             return ""
 
     return {"commit": git("rev-parse", "HEAD"), "dirty_files": len(git("status", "--porcelain", "-uno").splitlines())}
+
+
+def pick(n_total: int, limit: int, seed: int = 0) -> np.ndarray:
+    """``limit`` indices of ``n_total``, drawn without replacement (all when limit <= 0), sorted."""
+    if limit <= 0 or limit >= n_total:
+        return np.arange(n_total)
+    return np.sort(np.random.default_rng(seed).choice(n_total, limit, replace=False))
 
 
 def pct(xs, q) -> float:

@@ -1,18 +1,11 @@
 """The paper's MILPs (eq. lin1, eq. lin2) with PuLP + CBC, against hrcsim's CP-SAT planner.
 
-    python -m benchmarks.milp_baseline [--decisions benchmarks/data/decisions.npz] [--limit 100]
-        [--variant printed|pruned] [--strict-paper] [--cbc-time-limit 10] [--out PATH.json]
+    python -m benchmarks milp_baseline [--decisions benchmarks/data/decisions.npz] [--limit 100]
+        [--cbc-time-limit 10] [--set KEY=VALUE ...] [--out PATH.json]
 
-On the same recorded decision instances (``benchmarks.record``), one
-decision at a time, in one process:
+On the same recorded decision instances (``python -m benchmarks record``),
+one decision at a time, in one process:
 
-* timing: hrcsim's full CP-SAT path (``Planner.plan``, cache off: prepare,
-  allocation, scheduling, no-good retries, acting rule) and the same
-  pipeline with the two MILPs below built in PuLP and solved by CBC
-  (``PULP_CBC_CMD(msg=False, threads=1)``), side by side, the order
-  alternating from one decision to the next, so that load on a shared
-  machine hits both alike. The ratio is MILP time / CP-SAT time, per
-  decision; per model too (allocation, scheduling).
 * agreement, along the CP-SAT path (the same no-good cuts at each step):
   the allocation objective z of lin1 (CBC, costs in seconds as printed)
   against CP-SAT's integer z / cost_scale, equal within the rounding of the
@@ -21,6 +14,11 @@ decision at a time, in one process:
   durations, so equal exactly), feasibility included. The two paths may pick
   different allocations of equal z (CP-SAT breaks ties toward less human
   time, lin1 has no tie-break), so end-to-end makespans are counted apart.
+  ``tests/test_benchmarks.py`` runs this check on 11 small instances (2 s).
+* timing: hrcsim's full CP-SAT path (``Planner.plan``, cache off) and the
+  same pipeline with the two MILPs on CBC (``PULP_CBC_CMD(msg=False,
+  threads=1)``), side by side, the order alternating from one decision to
+  the next; the ratio MILP time / CP-SAT time per decision and per model.
 
 The formulations, as printed in the paper:
 
@@ -42,14 +40,13 @@ side of lin1), the no-good cuts X not in F of a retry, the human's action in
 progress (a fixed human task [0, busy_end]) and V including the corrections
 (the robot may start with a return). The allocation subtasks tau^a take no
 time; hrcsim puts them at their earliest time, outside the robot's sequence,
-so they constrain nothing and are left out. ``--strict-paper`` checks the
-formulation exactly as printed (no correction load in lin1, tau^a as
-zero-length robot tasks inside lin2's disjunctions, V = placements only)
-and reports how often and by how much its objectives differ.
+so they constrain nothing and are left out.
 
-``--variant pruned`` drops the disjunction pairs whose order the chain
-precedences already fix (a standard tightening, not in the paper): a
-fairer MILP, reported next to the printed one.
+Closed (benchmarks/README.md, results/milp_baseline*.json): CP-SAT is 174x
+faster per decision at equal optima; the formulation exactly as printed (no
+correction load, tau^a inside lin2) models a stricter robot than SPEC §6, and
+pruning chain-ordered disjunction pairs barely helps CBC. The code of those two
+variants (``--strict-paper``, ``--variant pruned``) is in git history.
 """
 
 from __future__ import annotations
@@ -70,7 +67,6 @@ from hrcsim.planning import planner as pm
 from hrcsim.model import task
 
 DEFAULT_DECISIONS = Path(__file__).resolve().parent / "data" / "decisions.npz"
-SAMPLE_DECISIONS = Path(__file__).resolve().parent / "data" / "sample_decisions.npz"
 CBC_TIME_LIMIT_S = 10.0  # per CBC solve; a solve stopped there counts as "feasible" (not proven)
 _PRED = task.predecessor()
 
@@ -104,7 +100,7 @@ class AllocResult:
     solve_s: float = 0.0  # wall time of build + solve
 
 
-def lin1(inst: pm.Instance, scale: int, forbidden=(), strict: bool = False, solver=None) -> AllocResult:
+def lin1(inst: pm.Instance, scale: int, forbidden=(), solver=None) -> AllocResult:
     """Allocation MILP (eq. lin1) in seconds, on hrcsim's prepared instance."""
     t0 = time.perf_counter()
     idx = [int(i) for i in np.flatnonzero(inst.in_i)]
@@ -120,7 +116,7 @@ def lin1(inst: pm.Instance, scale: int, forbidden=(), strict: bool = False, solv
     x_human = inst.state == task.ASSIGNED_HUMAN
     a = t_h * inst.p_f + inst.c_f * (1 - inst.p_f) + inst.c_v * x_robot
     b = t_r + inst.p_e * inst.c_e + inst.c_v * x_human
-    load = 0.0 if strict else float(t_r[inst.corr].sum())
+    load = float(t_r[inst.corr].sum())
 
     m = pulp.LpProblem("lin1", pulp.LpMinimize)
     q = {i: m.add_variable(f"q{i}", cat=pulp.LpBinary) for i in idx}
@@ -131,12 +127,11 @@ def lin1(inst: pm.Instance, scale: int, forbidden=(), strict: bool = False, solv
     u = [i for i in idx if inst.startable[i]]
     if u and (inst.rules.keep_startable == "always" or not inst.corr.any()):  # as planner._allocate
         m += pulp.lpSum(q[i] for i in u) <= len(u) - 1
-    if not strict:
-        for i in idx:  # eq. opt2_cons5: who holds a block of the spot's color
-            if not inst.robot_can[i]:
-                m += q[i] == pm.Q_HUMAN
-            if not inst.human_can[i]:
-                m += q[i] == pm.Q_ROBOT
+    for i in idx:  # eq. opt2_cons5: who holds a block of the spot's color
+        if not inst.robot_can[i]:
+            m += q[i] == pm.Q_HUMAN
+        if not inst.human_can[i]:
+            m += q[i] == pm.Q_ROBOT
     for f in clauses:  # X not in F
         m += pulp.lpSum((1 - q[i]) if f[i] == pm.Q_HUMAN else q[i] for i in idx) >= 1
     m.solve(solver or cbc())
@@ -168,18 +163,7 @@ class SchedResult:
     binaries: int = 0
 
 
-def _chain_ordered(inst: pm.Instance) -> set:
-    """Pairs (i, j) of spots whose order the chain precedences within I already fix."""
-    out = set()
-    for j in np.flatnonzero(inst.in_i):
-        p = int(_PRED[j])
-        while p >= 0 and inst.in_i[p]:
-            out.add((p, int(j)))
-            p = int(_PRED[p])
-    return out
-
-
-def lin2(inst: pm.Instance, q: np.ndarray, strict: bool = False, prune: bool = False, solver=None) -> SchedResult:
+def lin2(inst: pm.Instance, q: np.ndarray, solver=None) -> SchedResult:
     """Scheduling MILP (eq. lin2, big-M disjunctive) for allocation q, in solver units."""
     t0 = time.perf_counter()
     q = np.asarray(q)
@@ -187,11 +171,8 @@ def lin2(inst: pm.Instance, q: np.ndarray, strict: bool = False, prune: bool = F
     corr = [int(i) for i in np.flatnonzero(inst.corr)]
     human = [i for i in idx if q[i] == pm.Q_HUMAN]
     robot = [i for i in idx if q[i] == pm.Q_ROBOT]
-    alloc = [i for i in human if inst.state[i] != task.ASSIGNED_HUMAN]
     dur = {("p", i): int(inst.dh[i] if q[i] == pm.Q_HUMAN else inst.dr[i]) for i in idx}
     dur.update({("e", i): int(inst.dr[i]) for i in corr})
-    if strict:
-        dur.update({("a", i): 0 for i in alloc})
     horizon = inst.busy_end + sum(dur.values())
     big_m = horizon  # every start and finish lies in [0, horizon]
 
@@ -201,13 +182,13 @@ def lin2(inst: pm.Instance, q: np.ndarray, strict: bool = False, prune: bool = F
     z = m.add_variable("z", 0, horizon)
     m += z
     human_tasks = [("p", i) for i in human]
-    robot_tasks = [("p", i) for i in robot] + [("e", i) for i in corr] + ([("a", i) for i in alloc] if strict else [])
+    robot_tasks = [("p", i) for i in robot] + [("e", i) for i in corr]
     if inst.busy_end > 0:  # the human's action in progress: a fixed human task [0, busy_end]
         s[("busy", 0)] = 0
         f[("busy", 0)] = inst.busy_end
         human_tasks.append(("busy", 0))
 
-    # Precedence P(tau_i, tau_j).f_i <= s_j: chains, tau^e before the redo, tau^a before the human's placement.
+    # Precedence P(tau_i, tau_j).f_i <= s_j: chains, tau^e before the redo.
     for i in idx:
         p = int(_PRED[i])
         if p >= 0 and inst.in_i[p]:
@@ -216,31 +197,20 @@ def lin2(inst: pm.Instance, q: np.ndarray, strict: bool = False, prune: bool = F
             m += s[("p", i)] >= inst.busy_end
         if i in corr:
             m += s[("p", i)] >= f[("e", i)]
-        if strict and i in alloc:
-            if p >= 0 and inst.in_i[p]:
-                m += s[("a", i)] >= f[("p", p)]
-            elif p >= 0 and inst.human_busy[p]:
-                m += s[("a", i)] >= inst.busy_end
-            if i in corr:
-                m += s[("a", i)] >= f[("e", i)]
-            m += s[("p", i)] >= s[("a", i)]
 
     # One agent does one thing at a time: big-M disjunctions with o_ij.
-    ordered = _chain_ordered(inst) if prune else set()
     n_bin = 0
     for name, tasks in (("h", human_tasks), ("r", robot_tasks)):
         for x in range(len(tasks)):
             for y in range(x + 1, len(tasks)):
                 ti, tj = tasks[x], tasks[y]
-                if ti[0] == tj[0] == "p" and ((ti[1], tj[1]) in ordered or (tj[1], ti[1]) in ordered):
-                    continue
                 o = m.add_variable(f"o{name}_{ti[0]}{ti[1]}_{tj[0]}{tj[1]}", cat=pulp.LpBinary)
                 n_bin += 1
                 m += s[ti] - f[tj] + big_m * (1 - o) >= 0
                 m += s[tj] - f[ti] + big_m * o >= 0
 
     # The robot starts one of V at time 0: s_i - M b_i <= 0, sum b_i <= |V| - 1 (V empty: no constraint).
-    v = [("p", i) for i in robot if inst.startable[i]] + ([] if strict else [("e", i) for i in corr])
+    v = [("p", i) for i in robot if inst.startable[i]] + [("e", i) for i in corr]
     if v:
         bv = {k: m.add_variable(f"b_{k[0]}{k[1]}", cat=pulp.LpBinary) for k in v}
         n_bin += len(v)
@@ -271,10 +241,10 @@ class MilpPlanner:
     allocation) so that the agreement check can reuse them.
     """
 
-    def __init__(self, solver_cfg, strict=False, prune=False, time_limit_s=CBC_TIME_LIMIT_S):
+    def __init__(self, solver_cfg, time_limit_s=CBC_TIME_LIMIT_S):
         self.scale = int(solver_cfg.cost_scale)
         self.max_retries = int(solver_cfg.max_retries)
-        self.strict, self.prune, self.time_limit_s = strict, prune, time_limit_s
+        self.time_limit_s = time_limit_s
         self.reset()
 
     def reset(self):
@@ -284,13 +254,13 @@ class MilpPlanner:
     def allocate(self, inst, forbidden) -> AllocResult:
         key = b"|".join(np.asarray(f, np.int8).tobytes() for f in forbidden)
         if key not in self.alloc_memo:
-            self.alloc_memo[key] = lin1(inst, self.scale, forbidden, self.strict, cbc(self.time_limit_s))
+            self.alloc_memo[key] = lin1(inst, self.scale, forbidden, cbc(self.time_limit_s))
         return self.alloc_memo[key]
 
     def schedule(self, inst, q) -> SchedResult:
         key = np.asarray(q, np.int8).tobytes()
         if key not in self.sched_memo:
-            self.sched_memo[key] = lin2(inst, q, self.strict, self.prune, cbc(self.time_limit_s))
+            self.sched_memo[key] = lin2(inst, q, cbc(self.time_limit_s))
         return self.sched_memo[key]
 
     def plan(self, d: pm.Decision) -> tuple[str, float, int]:
@@ -382,7 +352,7 @@ def agreement_rows(d: pm.Decision, solver_cfg, milp: MilpPlanner) -> list[dict]:
 def summarize_agreement(rows: list[dict]) -> dict:
     """Counts of equal / differing objectives; a solve stopped at its limit is counted apart."""
     c = {k: 0 for k in (
-        "z_equal", "z_differ", "z_not_proven", "z_differ_milp_lower_within_correction_load",
+        "z_equal", "z_differ", "z_not_proven",
         "makespan_equal", "makespan_equal_not_proven", "makespan_not_proven_and_worse", "makespan_differ",
         "makespan_differ_milp_longer", "makespan_differ_milp_shorter", "feasibility_differ")}
     dz, dms, bad = [], [], []
@@ -398,9 +368,6 @@ def summarize_agreement(rows: list[dict]) -> dict:
             else:
                 c["z_differ"] += 1
                 bad.append(r)
-                # the strict form leaves out the correction load: is the gap no more than the load?
-                c["z_differ_milp_lower_within_correction_load"] += bool(
-                    r["milp_z"] < r["cp_z"] and r["cp_z"] - r["milp_z"] <= r["load_s"] + r["z_tol"])
         elif (cp_a == "optimal") != (mi_a == "optimal"):
             c["feasibility_differ"] += 1
             bad.append(r)
@@ -456,10 +423,10 @@ def _ratio(num, den) -> dict:
             "fraction_below_5x": float(np.mean(r < 5.0)) if r.size else float("nan")}
 
 
-def compare(ds, solver_cfg, strict=False, prune=False, time_limit_s=CBC_TIME_LIMIT_S, progress=None) -> dict:
+def compare(ds, solver_cfg, time_limit_s=CBC_TIME_LIMIT_S, progress=None) -> dict:
     """Time both paths per decision (alternating order) and check agreement along the CP-SAT path."""
     cp = pm.Planner(no_cache(solver_cfg))
-    milp = MilpPlanner(solver_cfg, strict, prune, time_limit_s)
+    milp = MilpPlanner(solver_cfg, time_limit_s)
     t_cp, t_milp, rows, e2e_same, e2e_diff = [], [], [], 0, 0
     for k, d in enumerate(ds):
         out = {}
@@ -479,7 +446,7 @@ def compare(ds, solver_cfg, strict=False, prune=False, time_limit_s=CBC_TIME_LIM
     sched = [(r["cp_sched_s"], r["milp_sched_s"]) for r in rows if "cp_sched_s" in r]
     return {
         "decisions": len(ds),
-        "variant": ("strict_paper" if strict else "printed") + ("+pruned" if prune else ""),
+        "variant": "printed",
         "cbc_time_limit_s": time_limit_s,
         "cpsat_ms": _ms(t_cp),
         "milp_ms": _ms(t_milp),
@@ -504,48 +471,33 @@ def compare(ds, solver_cfg, strict=False, prune=False, time_limit_s=CBC_TIME_LIM
     }
 
 
-def cbc_floor(n: int = 20) -> dict:
-    """Wall time of PuLP + CBC on a one-variable MILP: the fixed cost per solve (files, subprocess)."""
-    ts = []
-    for _ in range(n):
-        m = pulp.LpProblem("floor", pulp.LpMinimize)
-        x = m.add_variable("x", cat=pulp.LpBinary)
-        m += x
-        m += x >= 0
-        t0 = time.perf_counter()
-        m.solve(cbc())
-        ts.append(time.perf_counter() - t0)
-    return {"p50_ms": 1e3 * common.pct(ts, 50), "p90_ms": 1e3 * common.pct(ts, 90)}
-
-
-def pick(n_total: int, limit: int, seed: int = 0) -> np.ndarray:
-    if limit <= 0 or limit >= n_total:
-        return np.arange(n_total)
-    return np.sort(np.random.default_rng(seed).choice(n_total, limit, replace=False))
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks milp_baseline", description=__doc__.split("\n\n")[0])
     ap.add_argument("--decisions", type=Path, default=DEFAULT_DECISIONS)
     ap.add_argument("--limit", type=int, default=100, help="decisions compared (random, seeded); 0 = all")
-    ap.add_argument("--variant", action="append", choices=("printed", "pruned"), default=None,
-                    help="lin2 as printed and/or with chain-ordered pairs pruned (repeatable; default printed)")
-    ap.add_argument("--strict-paper", action="store_true", help="also check the formulation exactly as printed")
     ap.add_argument("--cbc-time-limit", type=float, default=CBC_TIME_LIMIT_S)
     ap.add_argument("--out", type=Path, default=common.RESULTS / "milp_baseline.json")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="Hydra override")
     a = ap.parse_args(argv)
     if not a.decisions.exists():
-        print(f"{a.decisions} not found: run python -m benchmarks.record first", file=sys.stderr)
+        print(f"{a.decisions} not found: run python -m benchmarks record first", file=sys.stderr)
         return 2
-    cfg = common.compose(*a.set)
+    cfg = common.compose_or_exit(*a.set)
     df = common.load_decisions(a.decisions)
     if int(df.meta.get("cost_scale", cfg.solver.cost_scale)) != int(cfg.solver.cost_scale):
         print("warning: decisions recorded with another cost_scale", file=sys.stderr)
-    sel = pick(len(df.decisions), a.limit)
-    ds = [df.decisions[i] for i in sel]
+    ds = [df.decisions[i] for i in common.pick(len(df.decisions), a.limit)]
+
+    def progress(k, n):
+        if k % 10 == 0 or k == n:
+            print(f"  {k}/{n}", file=sys.stderr, flush=True)
+
+    cpu0 = common.cpu_times()
+    t0 = time.perf_counter()
+    r = compare(ds, cfg.solver, time_limit_s=a.cbc_time_limit, progress=progress)
+    r["wall_s"] = time.perf_counter() - t0
     out = {
-        "schema": "hrcsim-bench-milp/1",
+        "schema": "hrcsim-bench-milp/2",
         "created": common.now(),
         "decisions_file": str(a.decisions),
         "decisions_meta": {k: df.meta.get(k) for k in ("population", "cells", "humans_per_cell", "episodes", "kept", "created")},
@@ -553,35 +505,18 @@ def main(argv=None) -> int:
         "machine": common.machine(),
         "git": common.git_state(),
         "pulp": pulp.__version__,
-        "cbc_floor": cbc_floor(),
-        "runs": [],
+        "runs": [r],
     }
-
-    def progress(k, n):
-        if k % 10 == 0 or k == n:
-            print(f"  {k}/{n}", file=sys.stderr, flush=True)
-
-    cpu0 = common.cpu_times()
-    for v in a.variant or ["printed"]:
-        t0 = time.perf_counter()
-        r = compare(ds, cfg.solver, prune=(v == "pruned"), time_limit_s=a.cbc_time_limit, progress=progress)
-        r["wall_s"] = time.perf_counter() - t0
-        out["runs"].append(r)
-        print_run(r, out["cbc_floor"])
-    if a.strict_paper:
-        r = compare(ds, cfg.solver, strict=True, time_limit_s=a.cbc_time_limit, progress=progress)
-        out["strict_paper"] = r
-        print_strict(r)
     out["machine"]["load_avg_end"] = list(os.getloadavg())
     out["machine"]["cpu_share"] = common.cpu_share(cpu0, common.cpu_times())
-    path = common.write_json(a.out, out)
-    print(f"wrote {path}")
+    print_run(r)
+    print(f"wrote {common.write_json(a.out, out)}")
     return 0
 
 
-def print_run(r: dict, floor: dict) -> None:
+def print_run(r: dict) -> None:
     g = r["agreement"]
-    print(f"\n[{r['variant']}] {r['decisions']} decisions, side by side (alternating order), CBC limit {r['cbc_time_limit_s']} s")
+    print(f"\n{r['decisions']} decisions, side by side (alternating order), CBC limit {r['cbc_time_limit_s']} s")
     print(f"{'per decision':26s}{'p50 ms':>10s}{'p90 ms':>10s}{'p99 ms':>10s}{'mean ms':>10s}")
     for name, x in (("CP-SAT (Planner.plan)", r["cpsat_ms"]), ("PuLP+CBC (lin1+lin2)", r["milp_ms"]),
                     ("  CP-SAT allocation", r["allocation_model"]["cpsat_ms"]),
@@ -592,23 +527,14 @@ def print_run(r: dict, floor: dict) -> None:
     q = r["ratio_milp_over_cpsat"]
     print(f"ratio MILP/CP-SAT per decision: median {q['p50']:.1f}x, p90 {q['p90']:.1f}x, p10 {q['p10']:.1f}x; "
           f"of totals {r['ratio_of_totals']:.1f}x; allocation alone median {r['allocation_model']['ratio']['p50']:.1f}x, "
-          f"scheduling alone {r['scheduling_model']['ratio']['p50']:.1f}x; PuLP+CBC floor {floor['p50_ms']:.1f} ms/solve")
-    print(f"decisions where CP-SAT is less than 5x faster: {100 * q['fraction_below_5x']:.0f} %")
+          f"scheduling alone {r['scheduling_model']['ratio']['p50']:.1f}x; "
+          f"CP-SAT less than 5x faster in {100 * q['fraction_below_5x']:.0f} % of decisions")
     print(f"agreement ({g['steps']} allocation steps, {g['scheduled']} schedules): z equal {g['z_equal']}, "
           f"differ {g['z_differ']}, not proven {g['z_not_proven']} (max |dz| {g['z_max_abs_diff_s']:.4f} s); "
           f"same q {g['same_allocation']}; makespan equal {g['makespan_equal']} (of which CBC stopped at its limit "
           f"{g['makespan_equal_not_proven']}), CBC stopped on a worse one {g['makespan_not_proven_and_worse']}, "
           f"differ {g['makespan_differ']}; feasibility differs {g['feasibility_differ']}; "
           f"end to end {r['end_to_end_makespan_equal']} equal / {r['end_to_end_makespan_differ']} differ")
-
-
-def print_strict(r: dict) -> None:
-    g = r["agreement"]
-    print(f"\n[strict paper form] z equal {g['z_equal']} / differ {g['z_differ']} (max |dz| {g['z_max_abs_diff_s']:.2f} s; "
-          f"{g['z_differ_milp_lower_within_correction_load']} lower by at most the correction load); "
-          f"makespan equal {g['makespan_equal']} / differ {g['makespan_differ']} (max {g['makespan_max_abs_diff_units']:.0f} units; "
-          f"MILP longer {g['makespan_differ_milp_longer']}, shorter {g['makespan_differ_milp_shorter']}), not proven "
-          f"{g['makespan_not_proven_and_worse']}; feasibility differs {g['feasibility_differ']}")
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """Record real planning decisions of a simulation run to an npz file (no pickle).
 
-    python -m benchmarks.record [--humans 20] [--population study|cell] [--out benchmarks/data/decisions.npz]
+    python -m benchmarks record [--humans 20] [--population study|cell] [--out benchmarks/data/decisions.npz]
                                 [--all] [--set KEY=VALUE ...] [--sample K --sample-out PATH]
 
 Runs the population (default: the paper's 27 study cells x 20 humans, event
-dynamics, cache on) through ``hrcsim.run.simulate.simulate`` with an
+dynamics unless ``--set dynamics=...``, cache on) through ``hrcsim.run.simulate.simulate`` with an
 instrumented pool and writes every decision the planner actually solved
 (the distinct, non-cached ones; ``--all`` keeps the cache hits too) with
 the plan hrcsim gave it. ``benchmarks.common.load_decisions`` reads it back
@@ -34,7 +34,7 @@ def record(humans: int, kind: str, overrides: list[str], keep_all: bool = False)
     """(decisions, extra columns, meta) of one instrumented run."""
     from hrcsim.run import simulate
 
-    cfg = common.compose(*overrides)
+    cfg = common.compose(*common.cell_overrides(kind), *overrides)
     cells, per_cell = common.population(cfg, kind, humans * (27 if kind == "study" else 1))
     t0 = time.perf_counter()
     with common.instrumented(record=True) as pools:
@@ -94,7 +94,7 @@ def sample(ds, extra, k: int, seed: int = 0) -> list[int]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks record", description=__doc__.split("\n\n")[0])
     ap.add_argument("--humans", type=int, default=20, help="humans per cell")
     ap.add_argument("--population", choices=("study", "cell"), default="study")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
@@ -103,6 +103,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sample", type=int, default=0, help="also write a sample of K decisions")
     ap.add_argument("--sample-out", type=Path, default=None)
     a = ap.parse_args(argv)
+    if not any(o.split("=", 1)[0].lstrip("+") == "dynamics" for o in a.set):
+        a.set = ["dynamics=event", *a.set]  # as data/decisions.npz was recorded; the config's default is mjx
     ds, extra, meta = record(a.humans, a.population, a.set, a.all)
     path = common.save_decisions(a.out, ds, meta, extra)
     print(

@@ -1,4 +1,4 @@
-"""The benchmark suite: the quick run writes valid JSON; the paper's MILPs agree with CP-SAT."""
+"""The live benchmarks (benchmarks/README.md): each quick run writes valid JSON; the paper's MILPs agree with CP-SAT."""
 
 from __future__ import annotations
 
@@ -17,26 +17,49 @@ if str(REPO) not in sys.path:
 
 pulp = pytest.importorskip("pulp")  # the `bench` extra
 
-from benchmarks import common, milp_baseline, run  # noqa: E402
-from hrcsim.planning import planner
+from benchmarks import common, milp_baseline, overhead, run  # noqa: E402
 from hrcsim.model import task  # noqa: E402
+from hrcsim.planning import planner  # noqa: E402
+
+
+def _bench(*args: str, timeout: int = 180) -> subprocess.CompletedProcess:
+    """``python -m benchmarks ARGS`` from the repository root, as a user runs it."""
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "benchmarks", *args], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_the_entry_point_lists_every_benchmark_and_refuses_an_unknown_one():
+    from benchmarks import __main__ as entry
+
+    p = _bench()
+    assert p.returncode == 0
+    for name in entry.BENCHMARKS:
+        assert f"  {name} " in p.stdout
+    p = _bench("speedups")
+    assert p.returncode == 2 and "unknown benchmark 'speedups'" in p.stderr
+    # every module it names has a main(argv)
+    import importlib
+
+    assert all(callable(importlib.import_module(mod).main) for mod, _ in entry.BENCHMARKS.values())
 
 
 def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
+    """The CI run of ``make bench``'s benchmark, with a second variant that must change no record."""
     out = tmp_path / "quick.json"
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.run(
-        [sys.executable, "-m", "benchmarks.run", "--quick", "--out", str(out)],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
-    )
+    p = _bench("run", "--quick", "--variant", "", "--variant", "solver.schedule_memo=false", "--out", str(out))
     assert p.returncode == 0, p.stderr[-2000:]
     doc = json.loads(out.read_text())
     assert doc["schema"] == run.SCHEMA
     for k in ("cpu_count", "jax_devices", "jax_backend", "load_avg"):
         assert k in doc["machine"]
     assert doc["config"]["dynamics"] == "event"
-    (r,) = doc["results"]
-    assert set(run.RESULT_KEYS) <= set(r)
+    r, other = doc["results"]
+    assert set(run.RESULT_KEYS) <= set(r) and set(run.RESULT_KEYS) <= set(other)
+    assert r["variant"] == "event" and r["dynamics"] == "event" and "vs_first" not in r
+    assert other["variant"] == "event + solver.schedule_memo=false" and other["overrides"][-1] == "solver.schedule_memo=false"
+    assert other["vs_first"]["same_records"] and other["vs_first"]["planning_paired_ratio"] > 0
+    assert other["decisions"] == r["decisions"]
     assert r["n_episodes"] == 27 and r["repeats"] == 1
     assert r["episodes_per_s"] > 0 and r["decisions"] > 0 and r["solved"] > 0
     assert 0.0 <= r["cache_hit_rate"] <= 1.0
@@ -45,6 +68,51 @@ def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
     assert sum(r[k] for k in run.SPLIT) == pytest.approx(r["wall_s"], rel=1e-6)
     assert sum(r["episode_statuses"].values()) == 27
     assert "episodes/s" in p.stdout or "ep/s" in p.stdout
+
+
+def test_the_cell_population_is_the_cell_its_overrides_name():
+    cfg = common.compose("dynamics=event", *common.cell_overrides("cell", "0.3,0.8,nonadaptive_e035"))
+    (cell,), n = common.population(cfg, "cell", 5)
+    assert (cell.p_follow, cell.p_error, cell.planner, n) == (0.3, 0.8, "nonadaptive_e035", 5)
+    assert not cell.adaptive and common.cell_overrides("study") == []
+    cells, n = common.population(common.compose("dynamics=event"), "study", 100)
+    assert len(cells) == 27 and n == 3 and {c.planner for c in cells} == {"adaptive", "nonadaptive_e0", "nonadaptive_e035"}
+
+
+def test_memory_reads_the_peak_rss_of_the_child_and_measures_hrcsim_run(tmp_path):
+    from benchmarks import memory
+
+    kb, wall = memory.peak_rss([sys.executable, "-c", "x = bytearray(300 * 2**20); x[::4096] = b'1' * len(x[::4096])"])
+    assert kb > 300 * 1024 and wall > 0
+    cmd = memory.command(6, tmp_path, ["batch_size=2"])
+    assert cmd[1:] == ["-m", "hrcsim.cli", "run", "n_humans=6", "dynamics=event", f"out={tmp_path}", "quiet=true",
+                       "batch_size=2"]
+
+
+def test_overhead_quick_splits_the_planner_time_in_process_and_in_the_workers(tmp_path):
+    """Recorded decisions and one real run with two workers: every solve() is timed, and the parts add up."""
+    out = tmp_path / "ov.json"
+    assert overhead.main(["--quick", "--limit", "12", "--set", "solver.processes=2",
+                          "--set", "solver.min_batch_for_pool=1", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == overhead.SCHEMA
+    r = doc["recorded"]
+    assert r["decisions"] == 12 and r["models"] >= 12
+    assert r["overhead_ratio"] > 1 and sum(r["split"].values()) == pytest.approx(1.0)
+    assert min(r["split"].values()) > 0
+    p = doc["pool"]
+    assert p["processes"] == 2 and p["episodes"] == 27 and p["solved"] > 0
+    assert p["models_in_workers"] > 0 and p["models"] >= p["solved"]  # the workers timed their own solves
+    assert p["overhead_ratio"] > 1 and p["planner_over_solve"] > 1
+    assert sum(p["split"].values()) == pytest.approx(1.0)
+    assert p["totals"]["dispatch_s"] <= p["planning_s"]
+    # nothing stays patched
+    from ortools.sat.python import cp_model
+
+    from hrcsim.planning import pool
+
+    assert "__init__" not in vars(planner._Model) and cp_model.CpSolver.solve.__module__ == cp_model.__name__
+    assert pool._worker_init.__module__ == pool.__name__ and pool._worker_solve.__module__ == pool.__name__
 
 
 def _generated(n: int, seed: int = 0) -> list[planner.Decision]:
@@ -82,7 +150,7 @@ def _generated(n: int, seed: int = 0) -> list[planner.Decision]:
 
 
 def _small_recorded(k: int) -> list[planner.Decision]:
-    ds = common.load_decisions(milp_baseline.SAMPLE_DECISIONS).decisions
+    ds = common.load_decisions(overhead.SAMPLE_DECISIONS).decisions
     size = np.array([planner.prepare(d, 100).in_i.sum() for d in ds])
     ok = np.flatnonzero((size >= 2) & (size <= 7))
     return [ds[i] for i in ok[np.argsort(size[ok], kind="stable")][:k]]
@@ -139,62 +207,16 @@ def test_xcheck_refuses_runs_of_different_cells():
         xcheck.compare(a, b[b.p_follow == 0.3], metrics=("m",))
 
 
-def test_cell_ab_runs_and_the_schedule_memo_changes_no_record(tmp_path):
-    from benchmarks import cell_ab
+def test_xcheck_reads_sweep_folders_and_counts_equal_cells_as_agreeing(tmp_path):
+    from benchmarks import xcheck
 
-    out = cell_ab.main(["--cell", "0.6,0.8,adaptive", "--n", "4", "--repeats", "2", "--set", "dynamics=event",
-                        "--set", "solver.processes=1", "--variant", "", "--variant", "solver.schedule_memo=false",
-                        "--out", str(tmp_path / "ab.json")])
-    v = out["variants"]
-    assert set(v) == {"as configured", "solver.schedule_memo=false"}
-    assert v["solver.schedule_memo=false"]["same_records_as_ref"]
-    assert all(len(x["runs"]) == 2 and x["planning_s"] > 0 for x in v.values())
-    assert json.loads((tmp_path / "ab.json").read_text())["n"] == 4
-
-
-def test_red_light_wait_summary_divides_by_the_robots_blocks():
-    import pandas as pd
-
-    from benchmarks import red_light_wait
-
-    ep = pd.DataFrame({"human_red_wait_s": [10.0, 20.0, 30.0], "n_robot_green": [1, 0, 2], "n_robot_blue": [1, 0, 1],
-                       "n_robot_rejects": [9, 9, 9], "makespan": [1.0, 2.0, 3.0], "n_assigned_to_human": [0, 1, 2], "n_human_errors": [0, 0, 1],
-                       "status": ["done", "done", "timeout"]})
-    s = red_light_wait._summary(ep)
-    # per block: 10/2, 20/max(0,1), 30/3; the reject count is not a block
-    assert s["wait_per_robot_block_s"]["mean"] == pytest.approx((5 + 20 + 10) / 3)
-    assert s["human_red_wait_s"]["ci95"] == pytest.approx(1.96 * 10 / 3 ** 0.5)
-    assert s["n"] == 3 and s["statuses"] == {"done": 2, "timeout": 1}
-
-
-def test_red_light_wait_runs_and_writes_json(tmp_path):
-    from benchmarks import red_light_wait
-
-    doc = red_light_wait.main(["--n", "3", "--periods", "", "--set", "solver.processes=1",
-                               "--out", str(tmp_path / "w.json")])
-    assert list(doc["runs"]) == ["event room"]
-    assert doc["runs"]["event room"]["statuses"] == {"done": 3}
-    assert json.loads((tmp_path / "w.json").read_text())["cell"] == "0.6,0.4,adaptive"
-
-
-def test_near_ties_count_human_visits_just_ahead_of_the_light():
-    import pandas as pd
-
-    from benchmarks import red_light_wait
-    from hrcsim.run import engine
-    from hrcsim.model import task
-
-    nan = float("nan")
-    h, r = engine.AGENT_HUMAN, engine.AGENT_ROBOT
-    a = pd.DataFrame({
-        "row":      [0, 0, 0, 0, 1, 1],
-        "agent":    [r, h, h, h, r, h],
-        "act":      [1, task.H_DO, task.H_ASSIGN, task.H_RETURN, 3, task.H_DO_ASSIGNED],
-        "t_end":    [50.0, 9.95, 9.99, 30.0, 20.0, 4.96],
-        "sa_start": [10.0, nan, nan, nan, nan, nan],
-        "pass_start": [0.0, nan, nan, nan, 5.0, nan],
-    })
-    # row 0: the visit ending 0.05 s before the light at 10 s counts; the assignment (no visit)
-    # and the visit 20 s after the last light-on do not. Row 1: 0.04 s before a return's pass.
-    assert red_light_wait.near_ties(a) == 2
-    assert red_light_wait.near_ties(a, within=0.045) == 1
+    a, _ = _runs(0.0)
+    for sweep in ("a", "b"):
+        for (pl, pf), g in a.groupby(["planner", "p_follow"]):
+            (tmp_path / sweep / f"pf{pf}_{pl}").mkdir(parents=True)
+            g.to_parquet(tmp_path / sweep / f"pf{pf}_{pl}" / "episodes.parquet")
+    df, is_sweep = xcheck.load(tmp_path / "a")
+    assert is_sweep and df.cell.nunique() == 4 and len(df) == len(a)
+    assert xcheck.main([str(tmp_path / "a"), str(tmp_path / "b"), "--metrics", "m", "--out", str(tmp_path / "x.json")]) == 0
+    doc = json.loads((tmp_path / "x.json").read_text())
+    assert doc["cells_by"] == ["cell"] and doc["metrics"]["m"]["z_below_1.96"] == 4  # identical: z = 0, not NaN
