@@ -1,8 +1,10 @@
-"""Dynamics backends: how long actions take and when the shared area is busy.
+"""Dynamics backends: how the agents move, how long actions take and when the shared area is busy.
 
-Every backend offers the same small interface (``base.Dynamics``) so that the
-episode engine does not know which one runs: ``event`` jumps from event to
-event with nominal times; ``mjx`` (next) steps a MuJoCo scene of the room.
+Every backend implements ``base.Dynamics``, the whole of what the episode
+engine asks of one, and keeps its own part of the episode state, so that the
+engine does not know which one runs: ``event`` jumps from event to event with
+closed-form times (``times``, ``kinematics``); ``mjx`` steps both agents in a
+MuJoCo scene of the room (``room``, ``mjx_trip``) between the events.
 """
 
 from __future__ import annotations

@@ -265,6 +265,18 @@ def means(params: EstimatorParams, belief: Belief) -> tuple[jax.Array, jax.Array
     return belief.b_f @ params.grid_f, belief.b_e @ params.grid_e
 
 
+def host_means(params: EstimatorParams, b_f, b_e, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """(p_f, p_e) of a batch of beliefs (n, G), on the host in numpy.
+
+    float64 (the default) is what the planner uses: the means then do not
+    depend on how the device vectorised the batch. The episode table's
+    ``final_p_f`` / ``final_p_e`` have been float32 means (``dtype=np.float32``).
+    """
+    p_f = np.asarray(b_f, dtype) @ np.asarray(params.grid_f, dtype)
+    p_e = np.asarray(b_e, dtype) @ np.asarray(params.grid_e, dtype)
+    return p_f, p_e
+
+
 # Batched conveniences: params shared, one belief / observation / flag per human.
 update_follow_batch = jax.jit(jax.vmap(update_follow, in_axes=(None, 0, 0, 0)))
 update_error_batch = jax.jit(jax.vmap(update_error, in_axes=(None, 0, 0, 0)))

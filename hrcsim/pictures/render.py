@@ -692,7 +692,7 @@ def describe(a: _Act | None, agent: int, target) -> str:
 
 def _caption(replay: Replay, t: float, t_end: float, qpos, blocks, carried, doing, light: bool,
              recent_s: float = 8.0) -> list:
-    from hrcsim.run.engine import AGENT_HUMAN, AGENT_ROBOT, R_ASSIGN, R_REJECT
+    from hrcsim.model.state import AGENT_HUMAN, AGENT_ROBOT, R_ASSIGN, R_REJECT
     from hrcsim.model import task
 
     target = replay.target

@@ -22,7 +22,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from hrcsim.model import task  # noqa: E402
-from hrcsim.run.engine import AGENT_HUMAN, AGENT_ROBOT, R_ASSIGN, R_REJECT  # noqa: E402
+from hrcsim.model.state import AGENT_HUMAN, AGENT_ROBOT, R_ASSIGN, R_REJECT  # noqa: E402
 
 BLOCK_RGB = {"green": "#3a9d4a", "orange": "#f08c1e", "pink": "#e75fa8", "blue": "#3b6fd6"}
 ROW_Y = {AGENT_HUMAN: 1.0, AGENT_ROBOT: 0.0}

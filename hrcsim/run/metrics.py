@@ -12,12 +12,16 @@ import numpy as np
 import pandas as pd
 
 from hrcsim.model import estimator, task
+from hrcsim.model.state import LOG_COLUMNS
 
 AGENTS = ("human", "robot")
 
 
-def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
-    """The records of the episodes ``rows`` of ``table``; ``keep`` slices the batch."""
+def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
+    """The records of the episodes ``rows`` of ``table``; ``keep`` slices the batch.
+
+    ``dyn``: the run's dynamics backend, which reads its own measures from ``final.phys``.
+    """
     n = final.n
     cells = [table.cells[c] for c in table.cell[rows]]
     status = np.asarray(final.status)[keep]
@@ -25,8 +29,10 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
     wrong_p = np.asarray(n.wrong_placements)[keep]
     wrong_a = np.asarray(n.wrong_assignments)[keep]
     est = estimator.make_params(cfg.estimator)
-    b_f = np.asarray(final.belief.b_f)[keep]
-    b_e = np.asarray(final.belief.b_e)[keep]
+    # float32 means, as the table has always had them (the planner's are float64).
+    final_p_f, final_p_e = estimator.host_means(est, np.asarray(final.belief.b_f)[keep],
+                                                np.asarray(final.belief.b_e)[keep], dtype=np.float32)
+    measured = dyn.measures(final.phys)
     d = {
         "episode": table.index[rows],
         "cell": table.cell[rows],
@@ -59,16 +65,12 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
         "human_red_wait_s": np.asarray(final.h_red_wait, float)[keep],
         "human_travel_m": np.asarray(final.h_travel, float)[keep],
         "robot_travel_m": np.asarray(final.r_travel, float)[keep],
-        # Physical measures (dynamics=mjx; NaN under event): every control period of the episode.
-        "min_clearance_m": np.asarray(final.min_clear, float)[keep],
-        "human_max_speed_mps": np.asarray(final.h_vmax, float)[keep],
-        "robot_max_speed_mps": np.asarray(final.r_vmax, float)[keep],
-        "red_light_margin_m": np.asarray(final.red_margin, float)[keep],
-        "n_physics_steps": np.asarray(final.n_steps)[keep],
+        # Physical measures (dynamics=mjx: every control period of the episode; NaN and 0 under event).
+        **{name: col[keep] for name, col in measured._asdict().items()},
         "cache_hits": host["cache_hits"],
         "n_fallback_plans": host["fallbacks"],
-        "final_p_f": b_f @ np.asarray(est.grid_f),
-        "final_p_e": b_e @ np.asarray(est.grid_e),
+        "final_p_f": final_p_f,
+        "final_p_e": final_p_e,
     }
     placed = np.asarray(final.placed)[keep]
     for a, agent in enumerate(AGENTS):
@@ -86,8 +88,6 @@ def episode_frame(final, keep, table, rows, cfg, host) -> pd.DataFrame:
 
 def action_frame(final, keep, rows) -> pd.DataFrame:
     """Long table of every finished action (the timeline), one row per action."""
-    from hrcsim.run.engine import LOG_COLUMNS
-
     log = np.asarray(final.log)[keep]
     n = np.minimum(np.asarray(final.n_log)[keep], log.shape[1])
     valid = np.arange(log.shape[1])[None, :] < n[:, None]

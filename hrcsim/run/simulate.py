@@ -329,7 +329,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             # Wall-clock solve times are kept only in the run's timing, so that the
             # episode records repeat bit for bit.
             host = {"cache_hits": hits[keep], "fallbacks": fallbacks[keep]}
-            frame = metrics.episode_frame(final, keep, table, rows, cfg, host)
+            frame = metrics.episode_frame(final, keep, table, rows, cfg, host, eng.dyn)
             frames.append(frame)
             traj = metrics.trajectory_frame(final, keep, rows)
             act = metrics.action_frame(final, keep, rows)
