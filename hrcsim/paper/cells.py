@@ -10,7 +10,7 @@ from __future__ import annotations
 import pandas as pd
 
 from hrcsim.run import population
-from hrcsim import stats
+from hrcsim import stats, tables
 
 # The paper's Table III (errors) and IV (assigned to the human), 15 runs per cell:
 # {(p_follow, p_error): (non-adaptive e=0, non-adaptive e=0.35, adaptive)}.
@@ -67,9 +67,6 @@ def table(df: pd.DataFrame, metric: str, digits: int = 2) -> pd.DataFrame:
 
 
 def markdown(t: pd.DataFrame, title: str) -> str:
-    header = "| P_follow | " + " | ".join(f"{p} e={e}" for p, e in t.columns) + " |"
-    sep = "|---" * (len(t.columns) + 1) + "|"
-    lines = [f"### {title}", "", header, sep]
-    for pf, row in t.iterrows():
-        lines.append(f"| {pf} | " + " | ".join(str(v) for v in row.values) + " |")
-    return "\n".join(lines)
+    """A ``table`` under a ``###`` title, one column per (planner, P_error)."""
+    named = t.set_axis([f"{p} e={e}" for p, e in t.columns], axis=1)
+    return f"### {title}\n\n" + tables.markdown(named, index=True)

@@ -42,7 +42,7 @@ EXECUTION_KEYS = ("out", "quiet", "batch_size", "devices", "solver.processes", "
 ENV_PACKAGES = ("jax", "jaxlib", "numpy", "ortools")
 # hrcsim modules of the output layer (paths relative to the package, or folder prefixes):
 # they cannot change a cell's numbers.
-NOT_CODE = ("cli.py", "errors.py", "stats.py", "app/", "run/manifest.py", "run/results.py", "paper/sweep.py",
+NOT_CODE = ("cli.py", "errors.py", "stats.py", "tables.py", "app/", "run/manifest.py", "run/results.py", "paper/sweep.py",
             "paper/report")
 DATA_GLOBS = ("data/*.json", "assets/*.xml")
 

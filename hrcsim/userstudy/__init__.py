@@ -3,5 +3,5 @@ estimator (``replay``), the summary score of a following-preference trajectory (
 population of humans fitted to the sessions (``fit``) and the comparison of simulated with
 real sessions (``compare``).
 
-May import: ``hrcsim.run`` and below, ``hrcsim.stats``; never the paper, app or CLI wings.
+May import: ``hrcsim.run`` and below, ``hrcsim.stats``, ``hrcsim.tables``; never the paper, app or CLI wings.
 """

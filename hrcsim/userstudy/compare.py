@@ -15,6 +15,7 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
+from hrcsim import stats, tables
 from hrcsim.userstudy import oep as oep_mod
 from hrcsim.run import population, simulate
 from hrcsim.userstudy import data as study_data, fit as study_population
@@ -94,35 +95,34 @@ def run(cfg, planner_cfg, progress=None):
 
 
 def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:
+    """Per pattern and compared metric: mean, sd and median of the simulated episodes and of the real sessions."""
     rows = []
     for pattern, g in episodes.groupby("pattern"):
         r = real[real.pattern == pattern].iloc[0]
         for sim_col, real_col in COMPARED.items():
-            x = g[sim_col].to_numpy(float)
-            x = x[np.isfinite(x)]
+            d = stats.describe(g[sim_col])
             rows.append({
                 "pattern": pattern,
                 "metric": sim_col,
-                "sim_mean": float(x.mean()) if len(x) else np.nan,
-                "sim_sd": float(x.std(ddof=1)) if len(x) > 1 else np.nan,
-                "sim_median": float(np.median(x)) if len(x) else np.nan,
+                "sim_mean": d["mean"],
+                "sim_sd": d["sd"],
+                "sim_median": d["median"],
                 "real_mean": float(r[f"{real_col}_mean"]),
                 "real_sd": float(r[f"{real_col}_sd"]),
                 "real_median": float(r[f"{real_col}_median"]),
-                "n_sim": int(len(x)),
+                "n_sim": int(d["n"]),
                 "n_real": int(r["n_sessions"]),
             })
     return pd.DataFrame(rows)
 
 
 def markdown(cmp: pd.DataFrame) -> str:
-    lines = [
-        "| pattern | metric | simulated mean (sd) | real mean (sd) | simulated median | real median |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in cmp.itertuples():
-        lines.append(
-            f"| {r.pattern} | {r.metric} | {r.sim_mean:.2f} ({r.sim_sd:.2f}) | {r.real_mean:.2f} ({r.real_sd:.2f}) "
-            f"| {r.sim_median:.2f} | {r.real_median:.2f} |"
-        )
-    return "\n".join(lines)
+    """The comparison as a Markdown table, simulated beside real."""
+    return tables.markdown(pd.DataFrame({
+        "pattern": list(cmp.pattern),
+        "metric": list(cmp.metric),
+        "simulated mean (sd)": [f"{m:.2f} ({s:.2f})" for m, s in zip(cmp.sim_mean, cmp.sim_sd)],
+        "real mean (sd)": [f"{m:.2f} ({s:.2f})" for m, s in zip(cmp.real_mean, cmp.real_sd)],
+        "simulated median": [f"{m:.2f}" for m in cmp.sim_median],
+        "real median": [f"{m:.2f}" for m in cmp.real_median],
+    }))

@@ -1,4 +1,6 @@
-"""hrcsim report on synthetic cells: tables, tests, findings, figures, and which folders count."""
+"""hrcsim report on synthetic cells, end to end: tables, tests, findings, figures, and which folders count.
+
+The statistics have their tests in tests/test_stats.py, the report's modules theirs in tests/paper/report/."""
 
 from __future__ import annotations
 
@@ -156,20 +158,6 @@ def test_empty_folder_is_an_error(tmp_path):
         report.build(tmp_path)
 
 
-def test_hedges_g_and_holm():
-    g = report.hedges_g([1, 2, 3, 4], [2, 3, 4, 5])
-    assert g == pytest.approx(-1 / np.sqrt(5 / 3) * (1 - 3 / 23))
-    assert report.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
-    assert np.isnan(report.holm([np.nan, 0.5])[0])
-
-
-def test_beliefs_held_between_decisions_on_normalised_time():
-    traj = pd.DataFrame({"row": [0, 0, 0, 1, 1], "decision": [0, 1, 2, 0, 1], "t": [0, 50, 100, 20, 40],
-                         "p_f": [0.7, 0.5, 0.3, 0.9, 0.8]})
-    g = report.step_on_grid(traj, np.array([200.0, 100.0]), ["p_f"], grid=np.array([0, 0.2, 0.25, 0.5, 0.9]))
-    assert g["p_f"] == pytest.approx(np.array([[0.7, 0.7, 0.5, 0.3, 0.3], [0.9, 0.9, 0.9, 0.8, 0.8]]))
-
-
 def test_latex_tables_are_balanced(study_dir):
     import re
 
@@ -183,17 +171,6 @@ def test_latex_tables_are_balanced(study_dir):
 
 
 # --- the paper's means against 15 of our episodes ------------------------------------------------
-
-
-def test_resampled_mean_interval():
-    from hrcsim import stats
-
-    rng = np.random.default_rng(0)
-    assert stats.resampled_mean_interval(np.full(30, 4.0), 15, 1000, rng) == (4.0, 4.0)
-    # half 0, half 2: the mean of 15 is 2 * Binomial(15, 1/2) / 15, whose 2.5% / 97.5% points are 4 / 11
-    lo, hi = stats.resampled_mean_interval(np.r_[np.zeros(10), 2 * np.ones(10)], 15, 10_000, rng)
-    assert (lo, hi) == pytest.approx((8 / 15, 22 / 15))
-    assert all(np.isnan(stats.resampled_mean_interval([np.nan], 15, 10, rng)))
 
 
 @pytest.fixture()
