@@ -5,8 +5,7 @@ from __future__ import annotations
 import sys
 
 from hrcsim.paper import report as paper_report
-
-VERDICT = {True: "Reproduced", False: "Not reproduced", None: "Not testable"}
+from hrcsim.paper.report.common import verdict
 
 
 def run_report(root: str, out: str | None = None, figures: bool = True) -> dict:
@@ -20,7 +19,7 @@ def run_report(root: str, out: str | None = None, figures: bool = True) -> dict:
     for f, kept in col.duplicates:
         print(f"  left out {f}: same config as {kept}", file=sys.stderr)
     for ok, text in r["findings"]:
-        print(f"  {VERDICT[ok]:15s} {text.split('. Ours')[0].split(':')[0]}")
+        print(f"  {verdict(ok).strip('*'):15s} {text.split('. Ours')[0].split(':')[0]}")
     for p in r["written"].values():
         print(f"  wrote {p}")
     return r
