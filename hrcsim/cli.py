@@ -16,6 +16,7 @@ prints one message and exits 2; this module is the only place that does so.
 
 from __future__ import annotations
 
+import logging
 import sys
 
 from hrcsim import config
@@ -56,26 +57,37 @@ def _guarded(fn, *args):
         _fail(str(exc))
 
 
+def _quiet_libraries() -> None:
+    """JAX logs its backend probing (no TPU, ...) at INFO when first used: not the user's business.
+
+    Called before the app modules are imported, since importing them starts JAX."""
+    logging.getLogger("jax").setLevel(logging.WARNING)
+
+
 # Hydra tasks: module-level functions, so that a launcher can pickle them.
 def task_run(cfg) -> None:
+    _quiet_libraries()
     from hrcsim.app import run
 
     _guarded(run.run_cell, cfg)
 
 
 def task_study(cfg) -> None:
+    _quiet_libraries()
     from hrcsim.app import study
 
     _guarded(study.run_study, cfg)
 
 
 def task_render(cfg) -> None:
+    _quiet_libraries()
     from hrcsim.app import render
 
     _guarded(render.run_render, cfg)
 
 
 def cmd_offline(args: list[str]) -> int:
+    _quiet_libraries()
     from hrcsim.app import offline
 
     print(_guarded(offline.run_offline, args))
@@ -83,6 +95,7 @@ def cmd_offline(args: list[str]) -> int:
 
 
 def cmd_replay(args: list[str]) -> int:
+    _quiet_libraries()
     from hrcsim.app import replay
 
     _guarded(replay.run_replay, args)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import logging
-
 from hrcsim import config, validate
 from hrcsim.config import conf_dir
 
@@ -27,7 +25,6 @@ def prepare(cfg):
     """The typed config objects of ``cfg``, checked; a ``ConfigError`` names what is wrong."""
     from omegaconf import OmegaConf
 
-    logging.getLogger("jax").setLevel(logging.WARNING)
     try:
         obj = OmegaConf.to_object(cfg)
     except Exception as exc:  # omegaconf's validation errors name the key and the value
