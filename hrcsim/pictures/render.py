@@ -409,7 +409,7 @@ def red_light_intervals(acts: list[_Act]) -> list[tuple[float, float]]:
     return sorted(out)
 
 
-class Replay:
+class Playback:
     """The episode's logged actions as agent motion in C MuJoCo and the state of the shared area.
 
     ``human_table`` / ``robot_table`` map a color name to a place of the room
@@ -690,7 +690,7 @@ def describe(a: _Act | None, agent: int, target) -> str:
     return f"{who}: {text}"
 
 
-def _caption(replay: Replay, t: float, t_end: float, qpos, blocks, carried, doing, light: bool,
+def _caption(replay: Playback, t: float, t_end: float, qpos, blocks, carried, doing, light: bool,
              recent_s: float = 8.0) -> list:
     from hrcsim.model.state import AGENT_HUMAN, AGENT_ROBOT, R_ASSIGN, R_REJECT
     from hrcsim.model import task
@@ -741,7 +741,7 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
 
     out = Path(out)
     room = room_lib.load()
-    replay = Replay(room, actions, target, dict(scenario_cfg.human_table), dict(scenario_cfg.robot_table),
+    replay = Playback(room, actions, target, dict(scenario_cfg.human_table), dict(scenario_cfg.robot_table),
                     human_speed, scenario_cfg.d_handle_m, robot_speed, red_light_zone_m)
     t_last = max([a.t_end for a in replay.acts], default=0.0)
     t_end = t_last if rcfg.t_end_s is None else min(float(rcfg.t_end_s), t_last)

@@ -68,7 +68,7 @@ def replay(episode, scen):
 
     acts = pd.read_csv(episode[0] / "actions.csv")
     sc = config.ScenarioConfig()
-    return render.Replay(room_lib.load(), acts, scen.colors, sc.human_table, sc.robot_table, 1.2, sc.d_handle_m)
+    return render.Playback(room_lib.load(), acts, scen.colors, sc.human_table, sc.robot_table, 1.2, sc.d_handle_m)
 
 
 @pytest.fixture(scope="module")
