@@ -70,7 +70,7 @@ class _Model(cp_model.CpModel):
     60 deprecated camelCase wrappers to every new model: 0.4 ms a model, two
     models a decision, about a fifth of a decision's time (benchmarks/README.md).
     The planner uses only the snake_case API, so it skips that step.
-    tests/test_planner.py pins the private method this overrides.
+    tests/planning/test_planner.py pins the private method this overrides.
     """
 
     def _add_pre_pep8_methods(self) -> None:
