@@ -357,8 +357,8 @@ class Engine:
         p_f, p_e = estimator.host_means(self.est, view.b_f, view.b_e)
         adaptive = np.asarray(view.adaptive)
         return (
-            np.where(adaptive, p_f, np.asarray(view.fixed_p_f, np.float64)),
-            np.where(adaptive, p_e, np.asarray(view.fixed_p_e, np.float64)),
+            np.where(adaptive, p_f, _configured(view.fixed_p_f)),
+            np.where(adaptive, p_e, _configured(view.fixed_p_e)),
         )
 
     def _view(self, ep: EpisodeParams, s: EpisodeState) -> DecisionView:
@@ -413,23 +413,27 @@ class Engine:
             decisions=s.n.decisions + has,
         )
         new_phase = jnp.where(physical, R_BUSY, R_IDLE)
-        instant = jnp.stack(
-            [
-                jnp.full(task.N_SPOTS, s.t),
-                jnp.full(task.N_SPOTS, s.t),
-                jnp.full(task.N_SPOTS, AGENT_ROBOT, jnp.float32),
-                jnp.where(reject, R_REJECT, R_ASSIGN).astype(jnp.float32),
-                idx.astype(jnp.float32),
-                self.colors.astype(jnp.float32),
-                jnp.zeros(task.N_SPOTS),
-                jnp.full(task.N_SPOTS, jnp.nan),
-                jnp.full(task.N_SPOTS, jnp.nan),
-                jnp.full(task.N_SPOTS, jnp.nan),
-                jnp.full(task.N_SPOTS, jnp.nan),
-            ],
-            axis=1,
-        )
-        log, n_log = _log_rows(s.log, s.n_log, instant, reject | assign)
+        def instant(act):
+            return jnp.stack(
+                [
+                    jnp.full(task.N_SPOTS, s.t),
+                    jnp.full(task.N_SPOTS, s.t),
+                    jnp.full(task.N_SPOTS, AGENT_ROBOT, jnp.float32),
+                    jnp.full(task.N_SPOTS, act, jnp.float32),
+                    idx.astype(jnp.float32),
+                    self.colors.astype(jnp.float32),
+                    jnp.zeros(task.N_SPOTS),
+                    jnp.full(task.N_SPOTS, jnp.nan),
+                    jnp.full(task.N_SPOTS, jnp.nan),
+                    jnp.full(task.N_SPOTS, jnp.nan),
+                    jnp.full(task.N_SPOTS, jnp.nan),
+                ],
+                axis=1,
+            )
+
+        # Rejects first, then assignments: a spot rejected and assigned to the human in one plan logs both.
+        rows = jnp.concatenate([instant(R_REJECT), instant(R_ASSIGN)])
+        log, n_log = _log_rows(s.log, s.n_log, rows, jnp.concatenate([reject, assign]))
         start = has & physical
         phys, r = self.dyn.robot_starts(ep, s, action, spot, k_dur)
         phys = jax.tree.map(lambda new, old: jnp.where(start, new, old), phys, s.phys)
@@ -462,6 +466,17 @@ class Engine:
 
 def _row(*values):
     return jnp.stack([jnp.asarray(v, jnp.float32) for v in values])
+
+
+def _configured(x) -> np.ndarray:
+    """Fixed beliefs as configured: the shortest decimal of each float32 value, in float64.
+
+    The episode parameters hold them in float32, where 0.35 is 0.3499999940...; the planner
+    must see the configured 0.35 (its integer costs can sit on a rounding tie)."""
+    x = np.asarray(x, np.float32)
+    values, inverse = np.unique(x, return_inverse=True)
+    decimal = np.array([float(np.format_float_positional(v, unique=True)) for v in values], np.float64)
+    return decimal[inverse].reshape(x.shape)
 
 
 def _log_rows(log, n_log, rows, mask):

@@ -112,19 +112,6 @@ class EngineQuirks:
     # decision waits until the robot's first trip has left the table zone. The engine lets the human
     # decide at t = 0, right after the robot's first plan.
     sim2022_human_not_held_at_start: bool = True
-    # docs/model.md "Reject first": R6s come before R2s. The engine logs a plan's R6 and R2 rows
-    # interleaved in spot order (same instant, same effect on the state; only the log order).
-    instant_rows_in_spot_order: bool = True
-    # docs/model.md "Reject first ... the spot is planned as initial": a plan may reject a wrong
-    # assignment to the robot (R6) and assign that spot to the human (R2); both happen (the spot ends
-    # assigned_to_human and the R2 is counted in n_assigned_to_human). The engine writes one log row
-    # for the spot, the R6: the R2 is missing from the action log.
-    one_row_for_reject_and_assign: bool = True
-    # SPEC §6 variants: nonadaptive_e035 plans with p_e = 0.35. The engine keeps the fixed p_f, p_e in
-    # float32 (EpisodeParams) and hands the planner float32(0.35) = 0.3499999940...; in the kitting room
-    # 100 * p_e * c_e = 9887.5 is a rounding tie of the integer cost, so every robot-side cost is one unit
-    # off and tied allocations flip (39 of 108 nonadaptive_e035 episodes on the paper grid).
-    fixed_beliefs_in_float32: bool = True
 
 
 # Not a switch (the twin cannot mimic it): with ``dynamics.duration_noise`` > 0 the engine's end of a
@@ -469,7 +456,7 @@ class Result:
     p_f: float = float("nan")  # final beliefs
     p_e: float = float("nan")
     events: int = 0
-    n_assigned_to_human: int = 0  # R2s issued (some are missing from the engine's log: EngineQuirks)
+    n_assigned_to_human: int = 0  # R2s issued
     n_human_errors: int = 0  # wrong placements + wrong assignments (SPEC §9)
 
 
@@ -788,8 +775,6 @@ class Episode:
         remaining = max(self.h_eta - self.t, 0.0) if self.h_act != H_NONE else 0.0
         if self.hp.adaptive:
             p_f, p_e = self.beliefs.means()
-        elif self.q.fixed_beliefs_in_float32:
-            p_f, p_e = float(np.float32(self.hp.fixed_p_f)), float(np.float32(self.hp.fixed_p_e))
         else:
             p_f, p_e = self.hp.fixed_p_f, self.hp.fixed_p_e
         stock = self.stock_for_robot()
@@ -822,11 +807,7 @@ class Episode:
         for i in assigns:  # R2
             self.state[i] = ASSIGNED_HUMAN
         self.n_r2 += len(assigns)
-        rows = [(i, R6_CODE) for i in rejects] + [(i, R2_CODE) for i in assigns]
-        if self.q.one_row_for_reject_and_assign:
-            rows = [(i, c) for i, c in rows if not (c == R2_CODE and i in rejects)]
-        if self.q.instant_rows_in_spot_order:
-            rows.sort(key=lambda r: (r[0], r[1] != R6_CODE))
+        rows = [(i, R6_CODE) for i in rejects] + [(i, R2_CODE) for i in assigns]  # rejects first
         for i, code in rows:
             self._log(self.t, self.t, ROBOT, code, i, w.colors[i], False)
 

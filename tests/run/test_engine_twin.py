@@ -152,8 +152,8 @@ class SamePlanner:
     def __init__(self, pool, engine_decisions, adaptive):
         self.pool = pool
         self.engine = engine_decisions
-        # Fixed beliefs must be the engine's bits (EngineQuirks.fixed_beliefs_in_float32); updated ones
-        # are float64 in the twin and float32 in the engine.
+        # Fixed beliefs must be exactly the configured values; updated ones are float64 in the twin
+        # and float32 in the engine.
         self.belief_tol = BELIEF_TOL if adaptive else 0.0
         self.first_diff = None  # (decision index, what differs)
 
