@@ -8,10 +8,12 @@
     hrcsim report DIR                  tables, findings and figures of a sweep folder
     hrcsim render [overrides]    one episode: Gantt chart, beliefs, room pictures (frames/*.png, room.gif)
 
-``run``, ``study`` and ``render`` are Hydra applications (``--help``, ``-m``, ``--cfg``
-work as usual); ``offline`` composes the same config without a run folder. A user's
-mistake (``hrcsim.errors.UserError``: a bad key, a value out of range, a missing file)
-prints one message and exits 2; this module is the only place that does so.
+``run``, ``study`` and ``render`` are Hydra applications (``-m``, ``--cfg`` work as usual;
+``--help`` lists every key from the schema); their config, and that of every cell of a
+multirun, is composed and checked here before Hydra starts. ``offline`` composes the same
+config without a run folder. A user's mistake (``hrcsim.errors.UserError``: a bad key, a
+value out of range, a missing file) prints one message and exits 2; this module is the only
+place that does so.
 """
 
 from __future__ import annotations
@@ -42,6 +44,16 @@ REPORT_USAGE = """usage: hrcsim report DIR [--out OUT] [--no-figures]
   DIR     a sweep folder (hrcsim sweep ... out=DIR, or hydra.sweep.dir of hrcsim run -m)
   --out   where to write (default: DIR)
 """
+
+
+FORCE_COMMANDS = ("run", "study", "render", "sweep", "replay")  # the commands that write an out= folder
+
+
+def _force(sub: str, args: list[str]) -> list[str]:
+    """``--force`` is ``overwrite=true``: replace an out= folder holding another config's results."""
+    if sub not in FORCE_COMMANDS or "--force" not in args:
+        return args
+    return [a for a in args if a != "--force"] + ["overwrite=true"]
 
 
 def _fail(msg: str):
@@ -179,15 +191,39 @@ def _main(argv: list[str] | None = None) -> int:
         print("usage: hrcsim <command> [hydra overrides]\n\n" + USAGE)
         return 0
     sub, rest = argv[0], argv[1:]
+    rest = _force(sub, rest)
     config.register()
     if sub in COMMANDS:
         return COMMANDS[sub](rest)
     if sub not in HYDRA_APPS:
         _fail(f"unknown command {sub!r}; commands: {', '.join(COMMANDS)}, {', '.join(HYDRA_APPS)}")
-    from hrcsim.app.configs import hydra_app
+    return hydra_command(sub, rest)
 
-    sys.argv = [f"hrcsim {sub}"] + rest
-    hydra_app(HYDRA_APPS[sub])()
+
+# Hydra's options after which hrcsim checks nothing itself: Hydra's own help and tools, or
+# another config folder than the one hrcsim checks against.
+HYDRA_OWN = ("hydra_help", "shell_completion", "experimental_rerun", "config_path", "config_name", "config_dir")
+
+
+def hydra_command(sub: str, rest: list[str]) -> int:
+    """``run``, ``study``, ``render``: the config checked here (every cell of a multirun), then Hydra.
+
+    The check composes and validates before JAX or any app module is imported and before Hydra
+    makes its run folder, so a mistake costs a second, exits 2 and leaves nothing behind.
+    """
+    from hydra._internal.utils import get_args_parser
+
+    from hrcsim.app import configs
+
+    args = get_args_parser().parse_intermixed_args(rest)  # a malformed option: argparse's message, exit 2
+    if args.help:
+        print(configs.help_text(sub))
+        return 0
+    if not any(getattr(args, k) for k in HYDRA_OWN) and "--version" not in rest:
+        _guarded(configs.precheck, args.overrides, args.multirun)
+    options = [a for a in rest if a not in args.overrides]
+    sys.argv = [f"hrcsim {sub}"] + options + args.overrides
+    configs.hydra_app(HYDRA_APPS[sub])()
     return 0
 
 

@@ -1,240 +1,344 @@
 """Checks of a composed config before any work starts.
 
-Each failure names the key, the value and what is allowed, and all failures
-are reported together. The CLI turns a ``ConfigError`` into a message and a
-non-zero exit code, without a traceback.
+Per key: the constraint that each field of ``hrcsim.config`` declares beside its type and
+default (``param(default, check, help)``) is applied to that key's value. Across keys: the few
+rules below (``@rule``), each naming the keys it reads, run only once those keys passed their own
+checks. Each failure names the key, the value and what is allowed; all failures are reported
+together. Hydra's and OmegaConf's composition errors (a misspelt key, an unknown config group
+option, a value of the wrong type) are said the same way (``from_hydra``). The CLI turns a
+``ConfigError`` into one message and exit code 2, without a traceback.
+
+Imports nothing heavy (no JAX, no solver), so that the CLI can check a config before it starts one.
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
+import difflib
+import functools
+import re
+import typing
+from pathlib import Path
 
+from hrcsim import config
 from hrcsim.errors import UserError
 from hrcsim.model import scenario as scenario_mod
 from hrcsim.model import task
-from hrcsim.planning.planner import ASSIGN_WHEN, FIXED_ALLOCATION, KEEP_STARTABLE, ROBOT_SWITCH
-from hrcsim.dynamics import kinematics
-
-PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
-DYNAMICS = ("event", "mjx")
-ROBOT_DURATIONS = ("nominal", "measured")
-MAX_CONTROL_PERIOD_S = 0.2  # mjx: the human servo constant (0.2 s); coarser periods skip the 5 cm arrival band
-MAX_ROBOT_SPEED_MPS = 1.0  # mjx: the robot base's per-axis ctrlrange in the scene
-HUMAN_POLICIES = ("spec", "sim2022")  # human.policy: SPEC §4, or the 2022 reference human (SPEC §11.3)
-WRONG_ASSIGN_CLASSES = ("assign", "other")
-ERROR_OBSERVED_AT = ("placement", "selection")
-SIM2022_TIMING = ("nominal", "as_run")
-
-
-def _check_sim2022(e: list, s, stocks: bool) -> None:
-    """The 2022 world's geometry: four stand points per agent, positive speeds, a full pattern."""
-    g = s.sim2022
-    for key in ("human_table_px", "robot_table_px"):
-        v = list(getattr(g, key))
-        if len(v) != 2 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
-            e.append(f"scenario.sim2022.{key}={v!r}: must be an [x, y] point in pixels")
-    for key in ("human_ws_px", "robot_ws_px"):
-        v = [list(p) for p in getattr(g, key)]
-        if len(v) != task.N_WORKSPACES or any(len(p) != 2 for p in v):
-            e.append(f"scenario.sim2022.{key}={v!r}: must be {task.N_WORKSPACES} [x, y] points, W1..W4")
-    for key in ("human_px_per_s", "robot_px_per_s", "m_per_px"):
-        _positive(e, f"scenario.sim2022.{key}", getattr(g, key))
-    _nonneg(e, "scenario.sim2022.robot_extra_s", g.robot_extra_s)
-    _nonneg(e, "scenario.sim2022.table_zone_px", g.table_zone_px)
-    if g.timing not in SIM2022_TIMING:
-        e.append(f"scenario.sim2022.timing={g.timing!r}: allowed: {list(SIM2022_TIMING)}")
-    for key in ("step_s", "carry_step_s", "robot_step_px"):
-        _positive(e, f"scenario.sim2022.{key}", getattr(g, key))
-    _nonneg(e, "scenario.sim2022.robot_arrive_px", g.robot_arrive_px)
-    far = list(g.human_far_ws)
-    if not all(isinstance(w, int) and 1 <= w <= task.N_WORKSPACES for w in far):
-        e.append(f"scenario.sim2022.human_far_ws={far!r}: allowed: workspace numbers 1..{task.N_WORKSPACES}")
-    cols = [list(ws) for ws in g.colors]
-    if (len(cols) != task.N_WORKSPACES or any(len(ws) != task.SPOTS_PER_WORKSPACE for ws in cols)
-            or any(c not in task.COLORS for ws in cols for c in ws)):
-        e.append(f"scenario.sim2022.colors={cols!r}: must be {task.N_WORKSPACES} lists of "
-                 f"{task.SPOTS_PER_WORKSPACE} colors from {list(task.COLORS)}")
-    elif stocks and isinstance(s.human_stock, int):
-        for c in task.COLORS:
-            k = sum(ws.count(c) for ws in cols)
-            have = s.human_stock + (0 if s.shared_stock else s.robot_stock)
-            if have < k:
-                e.append(f"scenario.human_stock={s.human_stock!r}: the pattern needs {k} {c} blocks")
 
 
 class ConfigError(UserError):
-    """A config value outside what the model allows."""
+    """A config value outside what the model allows, or a key the schema does not have."""
 
 
-def _prob(errors, key, v, allow_none=False):
-    if v is None and allow_none:
+# --- the declared keys ---------------------------------------------------------------------------
+
+
+@functools.cache
+def declared() -> dict[str, dataclasses.Field]:
+    """Every leaf key of the schema (``scenario.sim2022.step_s``) -> its dataclass field, in schema order."""
+    out: dict[str, dataclasses.Field] = {}
+
+    def walk(cls, prefix: str) -> None:
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if dataclasses.is_dataclass(hints[f.name]):
+                walk(hints[f.name], f"{prefix}{f.name}.")
+            else:
+                out[prefix + f.name] = f
+
+    walk(config.RunConfig, "")
+    return out
+
+
+def sections() -> list[str]:
+    """The dotted names of the schema's sections (``scenario``, ``scenario.sim2022``, ...)."""
+    return sorted({".".join(k.split(".")[:i]) for k in declared() for i in range(1, k.count(".") + 1)})
+
+
+def check_of(key: str):
+    """The constraint that applies to a key: its field's, or for a mapping's entry
+    (``scenario.human_table.green``) the mapping's value check; a list item (``study.p_follow[0]``)
+    gets its list's. None for an undeclared key."""
+    key = re.sub(r"\[\d+\]", "", key)
+    fields = declared()
+    if key in fields:
+        return fields[key].metadata.get("check")
+    head, _, _ = key.rpartition(".")
+    parent = check_of(head) if head else None
+    if isinstance(parent, config.MapOf):
+        return parent.values
+    return None
+
+
+def choices(key: str) -> tuple:
+    """The names a ``OneOf`` key allows."""
+    return check_of(key).choices
+
+
+# Names other modules use (human.policy is checked again where the engine is built).
+PLANNERS = config.PLANNERS
+HUMAN_POLICIES = choices("human.policy")
+DYNAMICS = choices("dynamics.name")
+
+
+def _get(obj, dotted: str):
+    for k in dotted.split("."):
+        obj = obj[k] if isinstance(obj, dict) else getattr(obj, k)
+    return obj
+
+
+# --- rules across keys ---------------------------------------------------------------------------
+
+RULES: list[tuple[tuple[str, ...], typing.Callable]] = []
+
+
+def rule(*keys: str):
+    """Register a rule across ``keys``: ``fn(cfg)`` yields messages; it runs when those keys passed."""
+
+    def register(fn):
+        RULES.append((keys, fn))
+        return fn
+
+    return register
+
+
+@functools.cache
+def _patterns(path: str) -> dict:
+    return scenario_mod.load_patterns(path)
+
+
+def _load_patterns(path: str) -> dict | str:
+    """The patterns of a patterns file, or the message that says why they cannot be read."""
+    try:
+        return _patterns(path)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return f"scenario.patterns_file={path!r}: cannot be read as a patterns file ({exc})"
+
+
+@rule("scenario.name", "scenario.pattern", "scenario.patterns_file")
+def _pattern_known(c):
+    s = c.scenario
+    patterns = _load_patterns(s.patterns_file)
+    if isinstance(patterns, str):
+        yield patterns
+    elif s.name == "sim2022" and s.pattern != "sim2022":
+        yield (f"scenario.pattern={s.pattern!r}: the sim2022 world has its own fixed pattern "
+               "(scenario.sim2022.colors); allowed: ['sim2022']")
+    elif s.name != "sim2022" and s.pattern not in patterns:
+        yield f"scenario.pattern={s.pattern!r}: unknown pattern; allowed: {sorted(patterns)}"
+
+
+@rule("scenario.name", "scenario.pattern", "scenario.patterns_file", "scenario.human_stock",
+      "scenario.robot_stock", "scenario.shared_stock", "scenario.sim2022.colors")
+def _stocks_cover_pattern(c):
+    s = c.scenario
+    if s.name == "sim2022":
+        cols = [col for ws in s.sim2022.colors for col in ws]
+        have = s.human_stock + (0 if s.shared_stock else s.robot_stock)
+        for col in task.COLORS:
+            if have < cols.count(col):
+                yield f"scenario.human_stock={s.human_stock!r}: the pattern needs {cols.count(col)} {col} blocks"
         return
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not (0.0 <= float(v) <= 1.0) or math.isnan(v):
-        errors.append(f"{key}={v!r}: must be a probability in [0, 1]")
+    patterns = _load_patterns(s.patterns_file)
+    if isinstance(patterns, str) or s.pattern not in patterns:
+        return  # said by _pattern_known
+    for col in task.COLORS:
+        k = patterns[s.pattern].count(col)
+        if s.human_stock + s.robot_stock < k:
+            yield (f"scenario.human_stock + scenario.robot_stock = {s.human_stock + s.robot_stock}: "
+                   f"pattern {s.pattern} needs {k} {col} blocks; the task cannot be completed")
 
 
-def _positive(errors, key, v):
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not float(v) > 0 or not math.isfinite(v):
-        errors.append(f"{key}={v!r}: must be a positive finite number")
+@rule("scenario.name", "scenario.robot_table", "robot.durations", "robot.measured_s")
+def _measured_times_cover_tables(c):
+    if c.scenario.name != "kitting" or c.robot.durations != "measured":
+        return
+    missing = sorted(set(c.scenario.robot_table.values()) - set(c.robot.measured_s))
+    if missing:
+        yield (f"robot.measured_s={dict(c.robot.measured_s)!r}: robot.durations=measured needs a time for "
+               f"every robot table of scenario.robot_table; missing {missing}")
 
 
-def _nonneg(errors, key, v):
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not float(v) >= 0 or not math.isfinite(v):
-        errors.append(f"{key}={v!r}: must be a finite number >= 0")
+@rule("robot.plan_time_s", "dynamics.name")
+def _plan_time_event_only(c):
+    if c.robot.plan_time_s and c.dynamics.name == "mjx":
+        yield f"robot.plan_time_s={c.robot.plan_time_s!r}: allowed with dynamics=mjx: 0 (planning time is event-only)"
 
 
-def _int_at_least(errors, key, v, lo):
-    if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-        errors.append(f"{key}={v!r}: must be an integer >= {lo}")
+@rule("dynamics.kinematics", "dynamics.name")
+def _mjx_room_only(c):
+    kin = c.dynamics.kinematics
+    if kin != "room" and c.dynamics.name == "mjx":
+        yield f"dynamics.kinematics={kin!r}: allowed with dynamics=mjx: ['room'] (the MJX room steps its agents)"
+
+
+BELIEF_KEYS = ("adaptive", "fixed_p_f", "fixed_p_e")
+
+
+@functools.cache
+def planner_beliefs(name: str) -> dict:
+    """The beliefs ``conf/planner/<name>.yaml`` gives its planner (schema defaults where it is silent)."""
+    import yaml
+
+    given = yaml.safe_load((Path(config.conf_dir()) / "planner" / f"{name}.yaml").read_text()) or {}
+    defaults = config.PlannerConfig()
+    return {k: given.get(k, getattr(defaults, k)) for k in BELIEF_KEYS}
+
+
+@rule("planner.name", *(f"planner.{k}" for k in BELIEF_KEYS))
+def _planner_is_what_its_name_says(c):
+    """The planner's name labels every result: its beliefs must be that planner's."""
+    p = c.planner
+    try:
+        want = planner_beliefs(p.name)
+    except OSError:
+        return  # a conf folder without this planner's file: nothing to compare with
+    others = [n for n in config.PLANNERS if n != p.name]
+    # An adaptive planner never reads the fixed beliefs: only its adaptive flag can contradict its name.
+    for k in ("adaptive",) if want["adaptive"] else BELIEF_KEYS:
+        if getattr(p, k) != want[k]:
+            yield (f"planner.{k}={getattr(p, k)!r}: planner {p.name!r} plans with {k}={want[k]!r} "
+                   f"(conf/planner/{p.name}.yaml), and its name labels the results; choose the planner by "
+                   f"name instead: planner={' or planner='.join(others)}")
+
+
+@rule("human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error")
+def _drift_needs_a_time(c):
+    d = c.human.drift
+    if d.at_fraction is None:
+        for k in ("p_follow", "p_error"):
+            if getattr(d, k) is not None:
+                yield (f"human.drift.{k}={getattr(d, k)!r}: has no effect without human.drift.at_fraction "
+                       "(when the change happens)")
+
+
+@rule("population.kind", "population.patterns", "scenario.patterns_file")
+def _study_patterns_known(c):
+    if c.population.kind != "study":
+        return  # kind=cell never reads population.patterns
+    patterns = _load_patterns(c.scenario.patterns_file)
+    if isinstance(patterns, str):
+        return  # said by _pattern_known
+    unknown = [x for x in c.population.patterns if x not in patterns]
+    if unknown:
+        yield f"population.patterns={list(c.population.patterns)!r}: unknown {unknown}; allowed: {sorted(patterns)}"
+
+
+# --- checking a config ---------------------------------------------------------------------------
+
+
+def problems(cfg) -> list[str]:
+    """Every message of a typed run config (``OmegaConf.to_object`` of a composed one): keys, then rules."""
+    msgs: list[str] = []
+    refused: set[str] = set()
+    for key, f in declared().items():
+        chk = f.metadata.get("check")
+        if chk is None:
+            continue  # tests/test_config.py refuses a field without one
+        for k, v, why in chk.problems(_get(cfg, key), cfg, key):
+            msgs.append(f"{k}={v!r}: {why}")
+            refused.add(key)
+    for keys, fn in RULES:
+        if not any(r == k or r.startswith(k + ".") for k in keys for r in refused):
+            msgs.extend(fn(cfg))
+    return msgs
 
 
 def check(cfg) -> None:
-    """Raise ``ConfigError`` listing every invalid value of a run config."""
-    e: list[str] = []
-    h = cfg.human
-    for k in ("p_follow", "p_error", "p_reject", "p_self_correct"):
-        _prob(e, f"human.{k}", getattr(h, k))
-    _positive(e, "human.speed", h.speed)
-    _positive(e, "human.close_weight", h.close_weight)
-    _positive(e, "human.far_weight", h.far_weight)
-    _nonneg(e, "human.assign_time_s", h.assign_time_s)
-    _nonneg(e, "human.reject_time_s", h.reject_time_s)
-    if len(h.assign_poly) != 3:
-        e.append(f"human.assign_poly={list(h.assign_poly)!r}: must hold 3 coefficients (a p^2 + b p + c)")
-    _prob(e, "human.drift.at_fraction", h.drift.at_fraction, allow_none=True)
-    _prob(e, "human.drift.p_follow", h.drift.p_follow, allow_none=True)
-    _prob(e, "human.drift.p_error", h.drift.p_error, allow_none=True)
+    """Raise ``ConfigError`` listing every invalid value of a typed run config."""
+    msgs = problems(cfg)
+    if msgs:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(msgs))
 
-    s = cfg.scenario
-    world = getattr(s, "name", "kitting")
-    if world not in scenario_mod.WORLDS:
-        e.append(f"scenario.name={world!r}: allowed: {list(scenario_mod.WORLDS)}")
+
+def unknown_keys(container: dict, prefix: str = "") -> list[str]:
+    """The dotted keys of a composed config (as plain containers) that the schema does not declare."""
+    fields = declared()
+    out = []
+    for k, v in container.items():
+        path = f"{prefix}{k}"
+        if path in fields:
+            continue
+        if isinstance(v, dict) and any(d.startswith(path + ".") for d in fields):
+            out += unknown_keys(v, path + ".")
+        else:
+            out.append(path)
+    return out
+
+
+def closest(key: str) -> list[str]:
+    """The valid keys (and sections) nearest to a misspelt one."""
+    words = list(declared()) + sections()
+    near = difflib.get_close_matches(key, words, n=3, cutoff=0.6)
+    if not near and "." in key:  # a misspelt last part: compare within its section
+        head, last = key.rsplit(".", 1)
+        near = [f"{head}.{m}" for m in difflib.get_close_matches(
+            last, [d[len(head) + 1:] for d in words if d.startswith(head + ".")], n=3, cutoff=0.5)]
+    return near
+
+
+def unknown_key_message(key: str) -> str:
+    near = closest(key)
+    hint = f"; the closest valid keys: {', '.join(near)}" if near else "; `hrcsim run --help` lists every key"
+    return f"{key}: unknown key{hint}"
+
+
+def typed(cfg, overrides=()):
+    """The checked typed config of a composed one: no undeclared key, every type and value allowed."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    extra = unknown_keys(OmegaConf.to_container(cfg, resolve=False))
+    if extra:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(unknown_key_message(k) for k in extra))
     try:
-        patterns = scenario_mod.load_patterns(s.patterns_file)
-    except (OSError, ValueError, KeyError) as exc:
-        e.append(f"scenario.patterns_file={s.patterns_file!r}: cannot be read as a patterns file ({exc})")
-        patterns = {}
-    _check_sim2022(e, s, stocks=world == "sim2022")
-    if world == "sim2022":
-        patterns = {}  # the 2022 world has its own fixed pattern
-    elif patterns and s.pattern not in patterns:
-        e.append(f"scenario.pattern={s.pattern!r}: unknown pattern; allowed: {sorted(patterns)}")
-    for k, v in dict(s.human_trip_m).items():
-        _positive(e, f"scenario.human_trip_m.{k}", v)
-    for k, v in dict(s.robot_trip_m).items():
-        _positive(e, f"scenario.robot_trip_m.{k}", v)
-    _nonneg(e, "scenario.d_handle_m", s.d_handle_m)
-    _int_at_least(e, "scenario.human_stock", s.human_stock, 0)
-    _int_at_least(e, "scenario.robot_stock", s.robot_stock, 0)
-    if getattr(s, "robot_time_ratio", None) is not None:
-        _positive(e, "scenario.robot_time_ratio", s.robot_time_ratio)
-    if patterns and s.pattern in patterns and isinstance(s.human_stock, int) and isinstance(s.robot_stock, int):
-        need = {c: patterns[s.pattern].count(c) for c in task.COLORS}
-        for c, k in need.items():
-            if s.human_stock + s.robot_stock < k:
-                e.append(
-                    f"scenario.human_stock + scenario.robot_stock = {s.human_stock + s.robot_stock}: "
-                    f"pattern {s.pattern} needs {k} {c} blocks; the task cannot be completed"
-                )
-
-    if h.policy not in HUMAN_POLICIES:
-        e.append(f"human.policy={h.policy!r}: allowed: {list(HUMAN_POLICIES)}")
-
-    r = cfg.robot
-    if r.durations not in ROBOT_DURATIONS:
-        e.append(f"robot.durations={r.durations!r}: allowed: {list(ROBOT_DURATIONS)}")
-    for k, v in dict(r.nominal_s).items():
-        _positive(e, f"robot.nominal_s.{k}", v)
-    for k, v in dict(r.measured_s).items():
-        _positive(e, f"robot.measured_s.{k}", v)
-    _nonneg(e, "robot.sa_dwell_s", r.sa_dwell_s)
-    _nonneg(e, "robot.plan_time_s", r.plan_time_s)
-    if r.plan_time_s and cfg.dynamics.name == "mjx":
-        e.append(f"robot.plan_time_s={r.plan_time_s!r}: allowed with dynamics=mjx: 0 (planning time is event-only)")
-
-    est = cfg.estimator
-    _int_at_least(e, "estimator.grid_f", est.grid_f, 2)
-    _int_at_least(e, "estimator.grid_e", est.grid_e, 2)
-    _int_at_least(e, "estimator.window", est.window, 1)
-    _prob(e, "estimator.prior_f", est.prior_f)
-    _prob(e, "estimator.prior_e", est.prior_e)
-    _prob(e, "estimator.empty_lead", est.empty_lead)
-    _positive(e, "estimator.lead_weight", est.lead_weight)
-    if not (isinstance(est.eps, (int, float)) and 0 < est.eps < 1):
-        e.append(f"estimator.eps={est.eps!r}: must be in (0, 1)")
-    _positive(e, "estimator.sn_scale", est.sn_scale)
-    if est.wrong_assign_class not in WRONG_ASSIGN_CLASSES:
-        e.append(f"estimator.wrong_assign_class={est.wrong_assign_class!r}: allowed: {list(WRONG_ASSIGN_CLASSES)}")
-    if est.error_observed_at not in ERROR_OBSERVED_AT:
-        e.append(f"estimator.error_observed_at={est.error_observed_at!r}: allowed: {list(ERROR_OBSERVED_AT)}")
-
-    p = cfg.planner
-    if p.name not in PLANNERS:
-        e.append(f"planner.name={p.name!r}: allowed: {list(PLANNERS)}")
-    _prob(e, "planner.fixed_p_f", p.fixed_p_f)
-    _prob(e, "planner.fixed_p_e", p.fixed_p_e)
-    _positive(e, "planner.assumed_human_speed", p.assumed_human_speed)
-    _nonneg(e, "planner.cf_factor", p.cf_factor)
-    _nonneg(e, "planner.ce_factor", p.ce_factor)
-    if p.keep_startable not in KEEP_STARTABLE:
-        e.append(f"planner.keep_startable={p.keep_startable!r}: allowed: {list(KEEP_STARTABLE)}")
-    if p.robot_switch not in ROBOT_SWITCH:
-        e.append(f"planner.robot_switch={p.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
-    if p.assign_when not in ASSIGN_WHEN:
-        e.append(f"planner.assign_when={p.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
-    if p.fixed_allocation not in FIXED_ALLOCATION:
-        e.append(f"planner.fixed_allocation={p.fixed_allocation!r}: allowed: {list(FIXED_ALLOCATION)}")
-    _nonneg(e, "planner.assign_lag_s", p.assign_lag_s)
-
-    sv = cfg.solver
-    _positive(e, "solver.time_limit_s", sv.time_limit_s)
-    _int_at_least(e, "solver.num_search_workers", sv.num_search_workers, 1)
-    _int_at_least(e, "solver.cost_scale", sv.cost_scale, 1)
-    _int_at_least(e, "solver.max_retries", sv.max_retries, 0)
-    _int_at_least(e, "solver.processes", sv.processes, 0)
-
-    if cfg.dynamics.name not in DYNAMICS:
-        e.append(f"dynamics.name={cfg.dynamics.name!r}: allowed: {list(DYNAMICS)}")
-    _nonneg(e, "dynamics.duration_noise", cfg.dynamics.duration_noise)
-    dy = cfg.dynamics
-    if not (0 < dy.control_period_s <= MAX_CONTROL_PERIOD_S):
-        e.append(f"dynamics.control_period_s={dy.control_period_s!r}: allowed: 0 < value <= {MAX_CONTROL_PERIOD_S}")
-    if not (0 < dy.robot_speed_mps <= MAX_ROBOT_SPEED_MPS):
-        e.append(f"dynamics.robot_speed_mps={dy.robot_speed_mps!r}: allowed: 0 < value <= {MAX_ROBOT_SPEED_MPS}")
-    _positive(e, "dynamics.red_light_zone_m", dy.red_light_zone_m)
-    _int_at_least(e, "dynamics.steps_per_iteration", dy.steps_per_iteration, 1)
-    kin = getattr(dy, "kinematics", "room")
-    if kin not in kinematics.MODES:
-        e.append(f"dynamics.kinematics={kin!r}: allowed: {list(kinematics.MODES)}")
-    elif kin != "room" and dy.name == "mjx":
-        e.append(f"dynamics.kinematics={kin!r}: allowed with dynamics=mjx: ['room'] (the MJX room steps its agents)")
-
-    _positive(e, "episode.timeout_s", cfg.episode.timeout_s)
-    _int_at_least(e, "episode.max_decisions", cfg.episode.max_decisions, 1)
-    _int_at_least(e, "episode.max_events", cfg.episode.max_events, 1)
-    _int_at_least(e, "n_humans", cfg.n_humans, 1)
-    _int_at_least(e, "batch_size", cfg.batch_size, 1)
-    dev = str(getattr(cfg, "devices", "all"))
-    if dev != "all" and not (dev.isdigit() and int(dev) >= 1):
-        e.append(f"devices={dev!r}: allowed: 'all' or an integer >= 1 (JAX devices to split each batch over)")
-    _int_at_least(e, "seed", cfg.seed, 0)
-    _int_at_least(e, "episode_index", cfg.episode_index, 0)
-    _check_render(e, cfg.render)
-    if e:
-        raise ConfigError("invalid configuration:\n  " + "\n  ".join(e))
+        obj = OmegaConf.to_object(cfg)
+    except OmegaConfBaseException as exc:
+        raise from_hydra(exc, overrides) from None
+    check(obj)
+    return obj
 
 
-RENDER_HEIGHT_PX = (120, 2160)
-RENDER_MAX_FPS = 100.0  # a GIF frame lasts at least 10 ms
+# --- Hydra's and OmegaConf's errors, said as hrcsim says its own ----------------------------------
 
 
-def _check_render(e: list, r) -> None:
-    _positive(e, "render.frame_period_s", r.frame_period_s)
-    _int_at_least(e, "render.max_frames", r.max_frames, 1)
-    if r.t_end_s is not None:
-        _positive(e, "render.t_end_s", r.t_end_s)
-    lo, hi = RENDER_HEIGHT_PX
-    if not isinstance(r.height, int) or isinstance(r.height, bool) or not lo <= r.height <= hi:
-        e.append(f"render.height={r.height!r}: must be an integer number of pixels in [{lo}, {hi}]")
-    if not isinstance(r.fps, (int, float)) or isinstance(r.fps, bool) or not 0 < r.fps <= RENDER_MAX_FPS:
-        e.append(f"render.fps={r.fps!r}: must be a number in (0, {RENDER_MAX_FPS:g}] (frames per second)")
+def _values(overrides) -> dict:
+    out = {}
+    for o in overrides or ():
+        if "=" in str(o):
+            k, v = str(o).split("=", 1)
+            out[k.lstrip("+~")] = v
+    return out
+
+
+def from_hydra(exc, overrides=()) -> ConfigError:
+    """A ``ConfigError`` that says what a Hydra/OmegaConf composition error means for the user."""
+    from hydra.errors import MissingConfigException, OverrideParseException
+    from omegaconf.errors import ConfigKeyError, ConfigTypeError, ValidationError
+
+    cause = exc.__cause__ if exc.__cause__ is not None else exc
+    if isinstance(exc, MissingConfigException) and exc.options is not None and exc.missing_cfg_file:
+        group, _, name = str(exc.missing_cfg_file).rpartition("/")
+        options = [o for o in exc.options if not o.endswith("_schema")]
+        return ConfigError(f"{group}={name}: unknown {group} config; allowed: {', '.join(options)}")
+    if isinstance(exc, OverrideParseException):
+        why = [ln.strip() for ln in str(exc).splitlines()[1:] if ln.strip() and not ln.startswith("See http")]
+        return ConfigError(f"cannot read the override {exc.override!r}: {'; '.join(why) or 'not key=value'} "
+                           "(the form is key=value; quote a value with spaces or brackets)")
+    key = getattr(cause, "full_key", None) or ""
+    m = re.search(r"Could not override '([^']+)'", str(exc))
+    if m or isinstance(cause, ConfigKeyError):  # ConfigAttributeError is a ConfigKeyError too
+        return ConfigError(unknown_key_message(m.group(1) if m else key))
+    if isinstance(cause, ConfigTypeError) and "deletion" in str(cause):
+        return ConfigError(f"~{key}: a key of the schema cannot be deleted; set it to a value instead")
+    if isinstance(cause, ValidationError) and key:
+        chk = check_of(key)
+        given = _values(overrides).get(key)
+        m = re.search(r"Value '(.*?)'", str(cause))
+        value = given if given is not None else (m.group(1) if m else "?")
+        allowed = f"must be {chk.describe()}" if chk is not None else str(cause).splitlines()[0]
+        return ConfigError(f"invalid configuration:\n  {key}={value}: {allowed}")
+    lines = [str(exc).strip().splitlines()[0]] if str(exc).strip() else []
+    if cause is not exc and str(cause).strip():
+        lines.append(str(cause).strip().splitlines()[0])
+    return ConfigError("invalid configuration: " + ": ".join(lines or [type(exc).__name__]))

@@ -39,6 +39,9 @@ def test_help_lists_config_groups():
     for group in ("scenario", "human", "planner", "dynamics", "solver"):
         assert f"{group}:" in p.stdout
     assert "nonadaptive_e035" in p.stdout
+    # every key with its type, default, range and meaning, from the schema; no Hydra boilerplate
+    assert "human.p_error: float = 0.1" in p.stdout and "a probability in [0, 1]" in p.stdout
+    assert "_schema" not in p.stdout and "Powered by Hydra" not in p.stdout
 
 
 @pytest.mark.parametrize(
@@ -95,3 +98,54 @@ def test_render_with_more_devices_than_jax_sees_fails_with_a_message(tmp_path):
     assert p.returncode == 2 and "Traceback" not in msg
     assert "devices='3'" in msg and "1 to 1" in msg
     assert not (tmp_path / "gantt.png").exists()
+
+
+# Issue 14: inputs that used to run with exit 0 and wrong or mislabelled results, or failed with a
+# traceback after start, or ran a cell before refusing the next. Each is now refused at once.
+FAST = ["dynamics=event", "n_humans=2", "solver.processes=1", "quiet=true"]  # quick if not refused
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["run", "estimator.sn_shape=nan", *FAST], ["estimator.sn_shape=nan", "finite"]),
+        (["run", "solver.deterministic_limit=-1", *FAST], ["solver.deterministic_limit=-1", "> 0"]),
+        (["run", "population.kind=foo", *FAST], ["population.kind='foo'", "'cell', 'study'"]),
+        (["run", "planner=adaptive", "planner.adaptive=false", *FAST], ["planner.adaptive=False", "planner=nonadaptive_e0"]),
+        (["study", "study.p_follow=[1.5]", "study.p_error=[0.1]", "study.planners=[adaptive]", *FAST],
+         ["study.p_follow[0]=1.5", "[0, 1]"]),
+        (["study", "study.p_follow=[]", *FAST], ["study.p_follow=[]", "non-empty"]),
+        (["run", "n_humans=1000000000000", "dynamics=event", "solver.processes=1"], ["n_humans=1000000000000", "<= 1000000"]),
+        (["run", "n_humans=99999999999999999999", "dynamics=event"], ["n_humans=99999999999999999999"]),
+        (["run", "seed=99999999999999999999", *FAST], ["seed=99999999999999999999", "<= 4294967295"]),
+        (["run", "episode.log_actions=-1", *FAST], ["episode.log_actions=-1", ">= 1"]),
+        (["run", "scenario.human_table.green=HT9", *FAST], ["scenario.human_table.green='HT9'", "'HT1', 'HT2'"]),
+        (["run", "-m", "human.p_error=0.1,1.4", *FAST], ["human.p_error=1.4", "[0, 1]", "(cell: human.p_error=1.4)"]),
+        (["run", "human.p_folow=0.3"], ["human.p_folow: unknown key", "closest valid keys: human.p_follow"]),
+        (["run", "+human.p_folow=0.3", *FAST], ["human.p_folow: unknown key", "human.p_follow"]),
+        (["run", "planner=foo"], ["planner=foo", "adaptive, nonadaptive_e0, nonadaptive_e035"]),
+        (["run", "quiet=maybe"], ["quiet=maybe", "true or false"]),
+        (["sweep", "EMPTY", *FAST], ["sweeps nothing", "params"]),
+    ],
+    ids=lambda x: " ".join(x)[:60] if isinstance(x, list) else None,
+)
+def test_issue14_refused_at_once_with_exit_2(args, words, tmp_path):
+    cwd, out = tmp_path / "cwd", tmp_path / "out"
+    cwd.mkdir()
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    args = [str(empty) if a == "EMPTY" else a for a in args]
+    p = hrcsim(*args, f"out={out}", cwd=cwd)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr
+    for w in words:
+        assert w in p.stderr
+    assert "+human" not in p.stderr and "_schema" not in p.stderr  # no Hydra advice, no internal options
+    assert not out.exists() and not any(cwd.iterdir())  # nothing ran, nothing was written
+
+
+def test_multirun_runs_every_checked_cell(tmp_path):
+    p = hrcsim("run", "-m", "human.p_error=0.1,0.4", "n_humans=1", "dynamics=event", "solver.processes=1",
+               "quiet=true", f"out={tmp_path / 'mr'}", f"hydra.sweep.dir={tmp_path / 'mr'}", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert len(list((tmp_path / "mr").glob("*/episodes.parquet"))) == 2

@@ -169,3 +169,30 @@ def test_sim2022_stock_must_cover_the_pattern():
     with pytest.raises(validate.ConfigError, match="needs 5"):
         validate.check(compose_cfg("scenario=sim2022", "scenario.human_stock=4"))
     validate.check(compose_cfg("scenario=sim2022"))
+
+
+@pytest.mark.parametrize("overrides, words", [
+    (["planner=nonadaptive_e0", "planner.fixed_p_e=0.2"], "planner.fixed_p_e=0.2: planner 'nonadaptive_e0' plans with"),
+    (["planner=nonadaptive_e035", "planner.adaptive=true"], "planner.adaptive=True: planner 'nonadaptive_e035'"),
+    (["human.drift.p_follow=0.9"], "human.drift.p_follow=0.9: has no effect without human.drift.at_fraction"),
+    (["scenario=sim2022", "scenario.pattern=B"], "scenario.pattern='B': the sim2022 world has its own fixed pattern"),
+    (["robot.durations=measured", "~robot.measured_s.RT2"], "missing ['RT2']"),
+    (["population=study", "population.patterns=[B,Z]"], "population.patterns=['B', 'Z']: unknown ['Z']"),
+    (["scenario.robot_table.green=RT9"], "scenario.robot_table.green='RT9': allowed: an entry of scenario.robot_trip_m"),
+])
+def test_rules_across_keys(overrides, words):
+    with pytest.raises(validate.ConfigError) as e:
+        validate.check(compose_cfg(*overrides))
+    assert words in str(e.value)
+
+
+def test_planner_options_pass_and_an_adaptive_planner_ignores_fixed_beliefs():
+    for name in validate.PLANNERS:
+        validate.check(compose_cfg(f"planner={name}"))
+    validate.check(compose_cfg("planner=adaptive", "planner.fixed_p_e=0.3"))  # never read: not mislabelled
+
+
+def test_unknown_keys_are_named_with_the_closest_valid_ones():
+    assert validate.unknown_keys({"human": {"p_folow": 1, "p_error": 0.1}, "n_humans": 3}) == ["human.p_folow"]
+    msg = validate.unknown_key_message("human.p_folow")
+    assert "unknown key" in msg and "human.p_follow" in msg and "+" not in msg

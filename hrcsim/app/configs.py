@@ -1,6 +1,16 @@
-"""The Hydra config of every command: where it lives, composing it, checking it."""
+"""The Hydra config of every command: where it lives, composing it, checking it, explaining it.
+
+``precheck`` is what the CLI runs before it starts a Hydra app: it composes and checks the
+config of the run (of every cell of a multirun, as ``hrcsim sweep`` does), so that a mistake
+exits 2 with one message before anything is imported, started or written. Nothing here
+imports JAX.
+"""
 
 from __future__ import annotations
+
+import typing
+from dataclasses import MISSING as NO_DEFAULT
+from pathlib import Path
 
 from hrcsim import config, validate
 from hrcsim.config import conf_dir
@@ -18,21 +28,29 @@ def compose(overrides: list[str]):
         with initialize_config_dir(config_dir=conf_dir(), version_base="1.3"):
             return hydra_compose(config_name="config", overrides=overrides)
     except (HydraException, OmegaConfBaseException) as exc:
-        raise validate.ConfigError(str(exc)) from None
+        raise validate.from_hydra(exc, overrides) from None
 
 
-def prepare(cfg):
+def prepare(cfg, overrides=()):
     """The typed config objects of ``cfg``, checked; a ``ConfigError`` names what is wrong."""
-    from omegaconf import OmegaConf
+    return validate.typed(cfg, overrides)
 
-    try:
-        obj = OmegaConf.to_object(cfg)
-    except Exception as exc:  # omegaconf's validation errors name the key and the value
-        if type(exc).__module__.startswith("omegaconf"):
-            raise validate.ConfigError(f"invalid configuration: {exc}") from None
-        raise
-    validate.check(obj)
-    return obj
+
+def precheck(overrides: list[str], multirun: bool = False) -> int:
+    """Compose and check the config of a run, or of every cell of a multirun; the number of cells.
+
+    Raises a ``UserError`` (exit 2) naming the key, the value, what is allowed and, in a
+    multirun, the cells that have it, before any cell runs.
+    """
+    from hrcsim.paper import sweep
+
+    if not multirun:
+        swept = [o for o in overrides if len(sweep.expand_checked([o])) > 1]
+        if swept:
+            raise validate.ConfigError(f"{' '.join(swept)}: a list of values runs one cell per value; "
+                                       "add -m (--multirun) for that, or give one value")
+    jobs = sweep.expand_checked(overrides) if multirun else [list(overrides)]
+    return len(sweep.check_jobs(jobs, None if multirun else []))
 
 
 def compose_planner(name: str):
@@ -48,3 +66,107 @@ def hydra_app(fn):
     import hydra
 
     return hydra.main(config_path=conf_dir(), config_name="config", version_base="1.3")(fn)
+
+
+# --- what every key means: ``hrcsim run --help`` and the key table of docs/model.md ----------------
+
+
+def group_options() -> dict[str, list[str]]:
+    """Config group -> its options in the config folder (the ``*_schema`` entries are not options)."""
+    root = Path(conf_dir())
+    return {d.name: sorted(p.stem for p in d.glob("*.yaml"))
+            for d in sorted(root.iterdir()) if d.is_dir() and d.name != "hydra"}
+
+
+def _type_name(t) -> str:
+    if typing.get_origin(t) is typing.Union:
+        return " | ".join("null" if a is type(None) else a.__name__ for a in typing.get_args(t))
+    return getattr(t, "__name__", str(t))
+
+
+def key_rows() -> list[tuple[str, str, str, str, str]]:
+    """(key, type, default, allowed, meaning) of every declared key, in schema order."""
+    rows = []
+    for key, f in validate.declared().items():
+        owner = config.RunConfig
+        *heads, _ = key.split(".")
+        for h in heads:
+            owner = typing.get_type_hints(owner)[h]
+        t = typing.get_type_hints(owner)[f.name]
+        default = f.default_factory() if f.default_factory is not NO_DEFAULT else f.default
+        chk = f.metadata.get("check")
+        rows.append((key, _type_name(t), _show(default), chk.describe() if chk else "?", f.metadata.get("help", "")))
+    return rows
+
+
+def _show(v) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):
+        return v if v else "''"
+    return str(v).replace("'", "")
+
+
+HELP_HEAD = """usage: hrcsim {command} [-m] [key=value ...] [group=option ...]
+
+  -m, --multirun   one run per combination of comma-separated values (key=a,b); every
+                   cell is composed and checked before the first runs
+  --cfg job        print the composed config and exit; --hydra-help: Hydra's own options
+
+A mistake (an unknown key, a value out of its range) exits 2 with one message, before
+anything runs. Defaults below are the schema's: a group option (scenario=sim2022,
+population=study, dynamics=mjx) sets some keys otherwise; `--cfg job` shows the result.
+"""
+
+
+def help_text(command: str = "run") -> str:
+    """``hrcsim run --help``: the config groups and every key with its type, default, range and meaning."""
+    import textwrap
+
+    lines = [HELP_HEAD.format(command=command), "Config groups (group=option):"]
+    for g, opts in group_options().items():
+        lines.append(f"  {g}: {', '.join(opts)}")
+    lines += ["", "Keys (key=value): type, default; what is allowed; what it means"]
+    section = None
+    for key, t, default, allowed, meaning in key_rows():
+        head = key.rsplit(".", 1)[0] if "." in key else ""
+        if head != section:
+            section = head
+            lines.append(f"\n  [{head or 'top level'}]")
+        lines.append(f"  {key}: {t} = {default}")
+        for text in (f"allowed: {allowed}", meaning):
+            lines += textwrap.wrap(text, width=96, initial_indent="      ", subsequent_indent="        ")
+    return "\n".join(lines) + "\n"
+
+
+def markdown_table() -> str:
+    """The key table of docs/model.md, generated from the schema (tests/test_config.py keeps it current)."""
+    out = ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for row in key_rows():
+        cells = [c.replace("|", "\\|").replace("\n", " ") for c in row]
+        out.append(f"| `{cells[0]}` | {cells[1]} | `{cells[2]}` | {cells[3]} | {cells[4]} |")
+    return "\n".join(out) + "\n"
+
+
+KEY_TABLE_START = "<!-- key table: generated by `python -m hrcsim.app.configs` from hrcsim/config.py -->"
+KEY_TABLE_END = "<!-- end of key table -->"
+
+
+def write_key_table(doc: Path) -> None:
+    """Put the generated key table into ``doc`` between its markers (appended with a heading if absent)."""
+    text = doc.read_text()
+    block = f"{KEY_TABLE_START}\n{markdown_table()}{KEY_TABLE_END}"
+    if KEY_TABLE_START in text:
+        head, rest = text.split(KEY_TABLE_START, 1)
+        text = head + block + rest.split(KEY_TABLE_END, 1)[1]
+    else:
+        text = text.rstrip("\n") + "\n\n## Every key: type, default, allowed values, meaning\n\n" + block + "\n"
+    doc.write_text(text)
+
+
+if __name__ == "__main__":
+    import sys
+
+    write_key_table(Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / "docs" / "model.md"))

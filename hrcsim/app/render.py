@@ -3,12 +3,32 @@ room pictures (docs/render.md)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from hrcsim.app import output
 from hrcsim.app.configs import prepare
-from hrcsim.app.run import out_dir
+from hrcsim.app.run import cell_dir, folder_label
 
 
 def run_render(cfg) -> None:
+    """Render into the folder, checked, locked and guarded first (``hrcsim.app.output``)."""
+    from hrcsim.run import manifest
+
     obj = prepare(cfg)
+    output.raise_if_refused()
+    out = cell_dir(obj)
+    cfg_dict = manifest.config_dict(cfg)
+    with output.claim(out, folder_label(obj, out), "render", cfg_dict, overwrite=obj.overwrite) as claim:
+        note = claim.note()  # another config's pictures replaced (overwrite=true), or an unfinished run's files
+        if note:
+            print(f"hrcsim render: {note}")
+        claim.remove_replaced()
+        files = _render(obj, out)
+        print(f"  wrote {output.write_record(out, 'render', cfg_dict, files)}")  # last: the render is finished
+
+
+def _render(obj, out: Path) -> list[Path]:
+    """Simulate and draw the episode into ``out``; the files written."""
     pictures = obj.render.frames or obj.render.gif
     from hrcsim.pictures import render
 
@@ -23,8 +43,6 @@ def run_render(cfg) -> None:
     k = int(obj.episode_index)
     table = population.EpisodeTable(cell=np.array([0]), index=np.array([k]), cells=(cell,))
     r = simulate.simulate(obj, [cell], progress=None, table=table)
-    out = out_dir(obj)
-    out.mkdir(parents=True, exist_ok=True)
     e = r.episodes.iloc[0]
     title = (
         f"episode {k} (seed {obj.seed}): p_follow {cell.p_follow}, p_error {cell.p_error}, {cell.planner}, "
@@ -37,10 +55,11 @@ def run_render(cfg) -> None:
     acts.to_csv(out / "actions.csv", index=False)
     results.write_parquet(r.episodes, out / "episodes.parquet")
     print(title)
-    for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet"):
-        print(f"  wrote {out / name}")
+    files = [out / name for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet")]
+    for f in files:
+        print(f"  wrote {f}")
     if not pictures:
-        return
+        return files
     scen = scenario.build(obj.scenario, obj.robot, float(obj.planner.assumed_human_speed))
     pics = render.render_episode(
         r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
@@ -54,3 +73,4 @@ def run_render(cfg) -> None:
         print(f"  wrote {out / 'frames'}/frame_0000.png .. {pics.frames[-1].name}")
     if pics.gif:
         print(f"  wrote {pics.gif}")
+    return files + [Path(f) for f in pics.frames] + ([Path(pics.gif)] if pics.gif else [])

@@ -8,9 +8,10 @@ from dataclasses import asdict
 from pathlib import Path
 
 from hrcsim import stats
+from hrcsim.app import output
 from hrcsim.app.configs import prepare
 from hrcsim.model import task
-from hrcsim.run import manifest, population, results, simulate
+from hrcsim.run import health, manifest, population, results, simulate
 
 SUMMARY_METRICS = ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan")
 
@@ -28,7 +29,7 @@ def timing_line(r) -> str:
     return (
         f"wall {t.total_s:.1f} s: stepping {t.stepping_s:.1f} s, planning {t.planning_s:.1f} s, "
         f"transfer {t.transfer_s:.2f} s, compile {t.compile_s:.1f} s, rest {t.rest_s:.1f} s; "
-        f"{t.rounds} rounds, {t.decisions} decisions, {r.pool['solved']} solved, "
+        f"{t.rounds} rounds, {t.decisions} decisions, {r.pool['solved']} solved{health.fallback_note(r.pool)}, "
         f"{r.pool['cache_hits']} cache hits; {r.sharding.get('devices', 1)} device(s)"
     )
 
@@ -69,18 +70,42 @@ def simulate_to(obj, cells, n, out: Path):
     return simulate.simulate(obj, cells, n, progress=None if obj.quiet else progress, stream=out)
 
 
+def folder_label(obj, folder: Path) -> str:
+    """How a message names the output folder: by the key that chose it."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    if obj.out:
+        return f"out={obj.out} (its cell folder {folder.name})" if multirun else f"out={obj.out}"
+    return f"the cell folder {folder}" if multirun else f"hydra.run.dir={folder}"
+
+
 def run_cell(cfg) -> None:
-    """Run the configured cell into its folder, unless a verified manifest says it is done."""
+    """Run the configured cell into its folder, unless a verified manifest says it is done.
+
+    The folder is checked, locked and guarded first (``hrcsim.app.output``): not writable, in use
+    by another command, or holding another config's cell (without ``overwrite=true``) is refused."""
     obj = prepare(cfg)
+    output.raise_if_refused()
     out = cell_dir(obj)
     cfg_dict = manifest.config_dict(cfg)
+    with output.claim(out, folder_label(obj, out), "run", cfg_dict, overwrite=obj.overwrite) as claim:
+        _run_cell(obj, cfg_dict, out, claim)
+
+
+def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
     verdict = manifest.verify(out, manifest.config_hash(cfg_dict))
     if verdict.ok:
         print(f"hrcsim run: {out} is complete (manifest verified), skipped")
         return
-    if verdict.manifest is not None or verdict.reason != "no manifest":
-        print(f"hrcsim run: recomputing {out}: {verdict.reason}")
+    note = claim.note()  # another config's results replaced (overwrite=true), or an unfinished run's files
+    if note:
+        print(f"hrcsim run: {note}")
+    elif verdict.manifest is not None or verdict.reason != "no manifest":
+        print(f"hrcsim run: recomputing {out}: {verdict.reason} (same config; its files are replaced)")
     manifest.clear(out)
+    claim.remove_replaced()
     t0 = time.perf_counter()
     manifest.code_record()  # the source as loaded, before a long simulation
     if obj.population.kind == "study":
@@ -95,17 +120,21 @@ def run_cell(cfg) -> None:
     for metric in SUMMARY_METRICS:
         print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
     counts = df.status.value_counts()
-    print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in task.STATUS_NAMES[1:]))
+    print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in (*task.STATUS_NAMES[1:], health.STATUS_ROUND_CAP)))
     print("  " + timing_line(r))
+    h = health.assess(obj, df)  # fallback plans, wall-clock-limited plans, episodes that did not end
+    for line in h.lines():
+        print("  " + line)
     paths = written(r)
     for p in paths:
         print(f"  wrote {p}")
     m = manifest.write(
         out, cfg_dict, paths, cell=asdict(cell), overrides=job_overrides(),
         wall_s=round(time.perf_counter() - t0, 3),
-        extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}, "sharding": r.sharding},
+        extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}, "sharding": r.sharding} | h.manifest_extra(cfg_dict),
     )
     print(f"  wrote {m}")
+    h.raise_if_degraded("run", out)
 
 
 def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
@@ -120,6 +149,9 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
     episodes, traj, cmp = compare.run(obj, obj.planner, progress=None if obj.quiet else progress)
     table = compare.markdown(cmp)
     print(table)
+    h = health.assess(obj, episodes)
+    for line in h.lines():
+        print("  " + line)
     out.mkdir(parents=True, exist_ok=True)
     paths = [
         results.write_parquet(episodes, out / "episodes.parquet"),
@@ -132,5 +164,6 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
     for p in paths:
         print(f"  wrote {p}")
     m = manifest.write(out, cfg_dict, paths, cell={"population": "study"}, overrides=job_overrides(),
-                       wall_s=round(time.perf_counter() - t0, 3))
+                       wall_s=round(time.perf_counter() - t0, 3), extra=h.manifest_extra(cfg_dict))
     print(f"  wrote {m}")
+    h.raise_if_degraded("run", out)

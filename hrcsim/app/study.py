@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from hrcsim.app import output
 from hrcsim.app.configs import compose_planner, prepare
-from hrcsim.app.run import out_dir, simulate_to, timing_line, written
+from hrcsim.app.run import cell_dir, folder_label, out_dir, simulate_to, timing_line, written
 from hrcsim.paper import cells as paper_cells
+from hrcsim.run import health
 
 TABLES = (
     ("n_human_errors", "Mean human errors [95% CI]", 2),
@@ -14,7 +16,22 @@ TABLES = (
 
 
 def run_study(cfg) -> None:
+    """The study into its folder, checked, locked and guarded first (``hrcsim.app.output``)."""
+    from hrcsim.run import manifest
+
     obj = prepare(cfg)
+    output.raise_if_refused()
+    out = cell_dir(obj)
+    cfg_dict = manifest.config_dict(cfg)
+    with output.claim(out, folder_label(obj, out), "study", cfg_dict, overwrite=obj.overwrite) as claim:
+        _run_study(obj, cfg_dict, out, claim)
+
+
+def _run_study(obj, cfg_dict, out, claim) -> None:
+    note = claim.note()  # another config's results replaced (overwrite=true), or an unfinished run's files
+    if note:
+        print(f"hrcsim study: {note}")
+    claim.remove_replaced()
     planners = {name: compose_planner(name) for name in obj.study.planners}
     cells = paper_cells.cells(obj.study, planners, obj.human)
     print(
@@ -22,7 +39,7 @@ def run_study(cfg) -> None:
         f"dynamics={obj.dynamics.name}, seed={obj.seed}",
         flush=True,
     )
-    r = simulate_to(obj, cells, obj.n_humans, out_dir(obj))
+    r = simulate_to(obj, cells, obj.n_humans, out)
     df = r.episodes
     print()
     for metric, title, digits in TABLES:
@@ -31,5 +48,10 @@ def run_study(cfg) -> None:
     counts = df.status.value_counts()
     print("status: " + ", ".join(f"{k}={int(v)}" for k, v in counts.items()))
     print(timing_line(r))
+    h = health.assess(obj, df)  # fallback plans, wall-clock-limited plans, episodes that did not end
+    for line in h.lines():
+        print(line)
     for p in written(r):
         print(f"wrote {p}")
+    print(f"wrote {output.write_record(out, 'study', cfg_dict, written(r))}")  # last: the study is finished
+    h.raise_if_degraded("study", out_dir(obj), with_manifest=False)

@@ -15,6 +15,7 @@ import threading
 import time
 from pathlib import Path
 
+from hrcsim.app import output
 from hrcsim.app.run import run_cell
 from hrcsim.config import conf_dir
 from hrcsim.paper.sweep import RESOLVER, SWEEP_JSON, Cell, hydra_value, load_spec, plan
@@ -121,7 +122,9 @@ def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool
     """Run (or with ``dry``, list) the cells of the sweep file ``file``; the sweep's status.
 
     ``task`` is the Hydra task each cell runs (a module-level function: the launcher may
-    pickle it). A cell whose manifest verifies is skipped, so re-running resumes.
+    pickle it). A cell whose manifest verifies is skipped, so re-running resumes. The sweep
+    folder is checked and locked first, and a cell folder holding another config's results is
+    refused unless ``overwrite=true`` (``hrcsim.app.output``).
     """
     spec = load_spec(file)
     grids, cells, varying = plan(spec, overrides)
@@ -142,7 +145,36 @@ def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool
         for g in grids:
             print("  multirun: " + " ".join(g + extra))
         return "dry-run"
-    root.mkdir(parents=True, exist_ok=True)
+    label = f"out={out}" if out else f"the sweep folder {root}"
+    with output.claim(root, label, "sweep"):
+        _refuse_other_configs(root, cells, done, label)
+        return _run(spec, file, overrides, command, grids, cells, varying, done, root, extra, task)
+
+
+def _refuse_other_configs(root: Path, cells: list[Cell], done: set, label: str) -> None:
+    """Refuse, before any cell runs, cell folders that hold another config's results (without overwrite=true)."""
+    clash = []
+    for c in cells:
+        if c.name in done or c.config.get("overwrite"):
+            continue
+        ex = output.conflict(root / c.name, "run", c.config, c.config_hash)
+        if ex is not None:
+            clash.append((c, ex))
+    if not clash:
+        return
+    lines = [f"  {c.name}: {output.conflict_text('', ex, 'run', c.config).strip()}" for c, ex in clash[:3]]
+    if len(clash) > 3:
+        lines.append(f"  and {len(clash) - 3} more")
+    files = sorted({f for _, ex in clash for f in ex.files})
+    raise output.OutputError(
+        f"{label}: {len(clash)} of {len(cells)} cell folders hold the results of another config:\n"
+        + "\n".join(lines)
+        + f"\n  Running would replace their files ({', '.join(files)}).\n  Add overwrite=true (or --force) to "
+        "replace them, or choose another out=; nothing was written"
+    )
+
+
+def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path, extra, task) -> str:
     record = {
         "sweep": spec.name,
         "file": str(Path(file).resolve()),

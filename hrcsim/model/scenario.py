@@ -60,6 +60,7 @@ class Scenario:
     robot_zone_s: np.ndarray | None = None  # (20,) sim2022: s the busy robot is near its table per leg
     shared_stock: bool = False  # one table for both agents: human_stock counts it
     release_on_selection: bool = False  # a taken spot releases its chain successor (sim2022)
+    release_correction_on_start: bool = False  # a spot being cleared (R3) is free from the return's start
     human_exec_factor: np.ndarray | None = None  # (20,) executed / planned human time per spot (sim2022 as_run)
     # sim2022, for its MJX scene (dynamics=mjx): the robot's speed and the radius of the table
     # exclusion around the robot's table, in metres (pixels x m_per_px); None in the kitting room.
@@ -178,6 +179,7 @@ def _sim2022(cfg) -> Scenario:
         robot_zone_s=zone,
         shared_stock=bool(cfg.shared_stock),
         release_on_selection=bool(cfg.release_on_selection),
+        release_correction_on_start=bool(getattr(cfg, "release_correction_on_start", False)),
         human_exec_factor=human_factor,
         robot_speed_mps=float(g.robot_px_per_s) * m,
         table_zone_m=float(g.table_zone_px) * m,
@@ -234,4 +236,5 @@ def _kitting(scenario_cfg, robot_cfg) -> Scenario:
         robot_return_trip_m=np.full(task.N_SPOTS, near_robot),
         shared_stock=bool(getattr(scenario_cfg, "shared_stock", False)),
         release_on_selection=bool(getattr(scenario_cfg, "release_on_selection", False)),
+        release_correction_on_start=bool(getattr(scenario_cfg, "release_correction_on_start", False)),
     )

@@ -88,6 +88,8 @@ class EpisodeState(NamedTuple):
     r_phase: jax.Array  # R_* above
     r_act: jax.Array
     r_spot: jax.Array
+    r_carry: jax.Array  # R3: color of the wrong block the robot went for (-1 none); read with
+    # scenario.release_correction_on_start, where the spot is freed when the return starts
     r_end: jax.Array  # when the robot's action completes (inf: not yet known, or none)
     r_start: jax.Array
     r_sa_start: jax.Array  # the robot's stays in its SA zone during the action (LOG_COLUMNS)

@@ -47,7 +47,7 @@ NAMED = {
     "human.drift", "human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error",
 }
 # Keys that only say where and how the sweep runs: never part of a cell name.
-NOT_NAMED = {"out", "quiet", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool"}
+NOT_NAMED = {"out", "quiet", "overwrite", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool"}
 SWEEP_JSON = "sweep.json"
 
 
@@ -206,6 +206,9 @@ def load_spec(path) -> Spec:
     unknown = [k for k in raw if k not in SPEC_KEYS]
     if unknown:
         raise SweepError(f"{path}: unknown key(s) {unknown}; allowed: {list(SPEC_KEYS)}")
+    if not raw.get("params") and not raw.get("grids"):
+        raise SweepError(f"{path}: sweeps nothing; give the keys to sweep under params: (or grids:), "
+                         f"e.g. params: {{human.p_error: [0.1, 0.8]}}")
     ov = raw.get("overrides")
     if isinstance(ov, list):
         fixed = [str(o) for o in ov]
@@ -265,14 +268,6 @@ def _varying(jobs: list[list[str]]) -> list[str]:
     return [k for k in order if len(keys[k]) > 1 and not _is_hydra(k)]
 
 
-def _compose_error(exc) -> str:
-    msg = str(exc).strip()
-    cause = exc.__cause__
-    if cause is not None and str(cause).strip() and str(cause).strip() not in msg:
-        msg += "\n  " + str(cause).strip()
-    return msg
-
-
 class _Composer:
     """Job configs as ``compose`` makes them, composing once per choice of config groups.
 
@@ -313,60 +308,52 @@ class _Composer:
         return cfg
 
 
-def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Cell], list[str]]:
-    """Per grid, the overrides of its Hydra multirun; every cell, composed and checked; the varying keys.
+def check_jobs(jobs: list[list[str]], varying: list[str] | None = None) -> list[tuple[list[str], object, object]]:
+    """Every job's config composed and checked before any job runs: ``(job, composed, typed)`` each.
 
-    Raises SweepError naming the key and what is allowed when any cell's config is invalid.
+    ``jobs``: the override lists of the jobs (``expand``'s), Hydra's own overrides included.
+    Raises SweepError naming each problem once, with the cells that have it; a multirun of
+    ``hrcsim run -m`` is checked the same way (``hrcsim.app.configs.precheck``).
     """
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
-    from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
     from hrcsim import config, validate
-    from hrcsim.run import manifest
 
     config.register()
-    grids = [spec.fixed + g + cli_overrides for g in spec.grids]
-    try:
-        jobs_per_grid = [expand(g) for g in grids]
-    except (HydraException, OmegaConfBaseException) as exc:
-        raise SweepError(f"invalid override: {_compose_error(exc)}") from None
-    all_jobs = [j for jobs in jobs_per_grid for j in jobs]
-    varying = _varying(all_jobs)
-    cells: list[Cell] = []
+    varying = _varying(jobs) if varying is None else varying
+    out = []
     errors: dict[str, list[str]] = {}  # message -> the cells that have it
     with initialize_config_dir(config_dir=config.conf_dir(), version_base="1.3"):
         compose_job = _Composer()
-        hydra_ov = [o for o in all_jobs[0] if _is_hydra(o)]
+        hydra_ov = [o for o in jobs[0] if _is_hydra(o)]
         if hydra_ov:
             try:
                 compose(config_name="config", overrides=hydra_ov, return_hydra_config=True)
             except (HydraException, OmegaConfBaseException) as exc:
-                msg = _compose_error(exc)
-                if "hydra/launcher/" in msg:
+                msg = str(validate.from_hydra(exc, hydra_ov))
+                if "hydra/launcher" in msg:
                     msg += ("\n(the slurm and ray_cluster launchers need their Hydra plugins: "
                             "pip install hydra-submitit-launcher / hydra-ray-launcher; see docs/study.md)")
                 raise SweepError(f"invalid Hydra override: {msg}") from None
-        for job in all_jobs:
+        for job in jobs:
             task_ov = [o for o in job if not _is_hydra(o)]
             where = " ".join(o for o in task_ov if override_values([o]).keys() & set(varying)) or "every cell"
             try:
                 cfg = compose_job(task_ov)
-                obj = OmegaConf.to_object(cfg)
-                validate.check(obj)
+                obj = validate.typed(cfg, task_ov)
             except validate.ConfigError as exc:
                 errors.setdefault(str(exc), []).append(where)
                 continue
             except (HydraException, OmegaConfBaseException) as exc:
-                errors.setdefault(f"invalid configuration: {_compose_error(exc)}", []).append(where)
+                errors.setdefault(str(validate.from_hydra(exc, task_ov)), []).append(where)
                 continue
-            d = manifest.config_dict(cfg)
-            cells.append(Cell(cell_name(obj, varying, job), job, d, manifest.config_hash(d), int(obj.n_humans)))
+            out.append((job, cfg, obj))
     if errors:
         parts = []
         for msg, where in errors.items():
-            n, total = len(where), len(all_jobs)
+            n, total = len(where), len(jobs)
             if n == total:
                 parts.append(msg + ("\n  (every cell)" if n > 1 else ""))
             elif n == 1:
@@ -374,6 +361,36 @@ def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Ce
             else:
                 parts.append(f"{msg}\n  ({n} of {total} cells, e.g. {where[0]})")
         raise SweepError("\n".join(parts))
+    return out
+
+
+def expand_checked(overrides: list[str]) -> list[list[str]]:
+    """``expand``, with an override Hydra cannot read said as a ``SweepError``."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from hrcsim import validate
+
+    try:
+        return expand(overrides)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise SweepError(str(validate.from_hydra(exc, overrides))) from None
+
+
+def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Cell], list[str]]:
+    """Per grid, the overrides of its Hydra multirun; every cell, composed and checked; the varying keys.
+
+    Raises SweepError naming the key and what is allowed when any cell's config is invalid.
+    """
+    from hrcsim.run import manifest
+
+    grids = [spec.fixed + g + cli_overrides for g in spec.grids]
+    all_jobs = [j for g in grids for j in expand_checked(g)]
+    varying = _varying(all_jobs)
+    cells: list[Cell] = []
+    for job, cfg, obj in check_jobs(all_jobs, varying):
+        d = manifest.config_dict(cfg)
+        cells.append(Cell(cell_name(obj, varying, job), job, d, manifest.config_hash(d), int(obj.n_humans)))
     seen: dict[str, Cell] = {}
     for c in cells:
         if c.name in seen and seen[c.name].config_hash != c.config_hash:

@@ -27,6 +27,12 @@ decision gives the same plan. Action times are rounded to solver units
 before anything else, so a plan depends only on its canonical cache key;
 plans are cached because many decisions repeat across simulated humans. This module must not import
 JAX: it runs in plain host processes.
+
+The deterministic-time limit (``solver.deterministic_limit``) is what makes a
+limited solve repeat; the wall-clock limit (``solver.time_limit_s``) is only a
+backstop. A solve that the wall clock stopped depends on the machine's load:
+its plan says so (``Plan.wall_limited``) and is kept out of every cache and of
+the schedule memo, so a loaded machine cannot hand it to later decisions or cells.
 """
 
 from __future__ import annotations
@@ -171,6 +177,9 @@ class Plan:
     makespan: float  # scheduled makespan, seconds (nan for fallback / idle)
     solve_s: float  # wall time of this decision's solves (0 on a cache hit)
     excluded: tuple = ()  # spots left out of I: no agent holds their block (or a blocked predecessor's)
+    # A solve of this decision was stopped by the wall-clock backstop (solver.time_limit_s), not by the
+    # deterministic limit: the plan may differ on a less loaded machine, so it is never cached or shared.
+    wall_limited: bool = False
 
 
 @dataclass(frozen=True)
@@ -312,6 +321,30 @@ def _solver(params: SolveParams, linearization_level: Optional[int] = None) -> c
     return s
 
 
+_WALL_STOPS = [0]  # solves of this process that the wall clock stopped (read by Planner around each decision)
+
+
+def wall_stops() -> int:
+    """How many CP-SAT solves of this process the wall-clock backstop has stopped so far."""
+    return _WALL_STOPS[0]
+
+
+def stopped_by_wall(solver: cp_model.CpSolver, res: int, params: SolveParams) -> bool:
+    """Whether a solve ended by a limit (no proof of optimality or infeasibility) that was the wall
+    clock's: the deterministic limit is off, or the search had not used it up."""
+    if res not in (cp_model.FEASIBLE, cp_model.UNKNOWN):
+        return False
+    return not (params.deterministic_limit > 0 and solver.deterministic_time >= params.deterministic_limit)
+
+
+def _run(solver: cp_model.CpSolver, m: cp_model.CpModel, params: SolveParams) -> int:
+    """``solver.solve(m)``, counting a stop by the wall clock (``wall_stops``)."""
+    res = solver.solve(m)
+    if stopped_by_wall(solver, res, params):
+        _WALL_STOPS[0] += 1
+    return res
+
+
 def allocation_costs(inst: Instance, scale: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Per-spot integer costs (human side, robot side) and the robot's correction load.
 
@@ -371,7 +404,7 @@ def _allocate(
     weight = int(inst.dh[idx].sum()) + 1  # keeps z primary over the human-time tie-break
     m.minimize(weight * z + human_time)
     solver = _solver(params)
-    res = solver.solve(m)
+    res = _run(solver, m, params)
     if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return None, solver.status_name(res).lower()
     for i in idx:
@@ -456,7 +489,7 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     m.minimize((max(tie.values(), default=0) + 1) * makespan + sum(tie[k] * b for k, b in first.items()))
 
     solver = _solver(params, SCHEDULE_LINEARIZATION_LEVEL)
-    res = solver.solve(m)
+    res = _run(solver, m, params)
     if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return None
 
@@ -629,9 +662,10 @@ class Planner:
             self.cache_hits += 1
             return replace(self.cache[key], solve_s=0.0)
         t0 = time.perf_counter()
+        stops = wall_stops()
         p = self._solve(prepare(d, self.scale))
-        p = replace(p, solve_s=time.perf_counter() - t0)
-        if self.use_cache:
+        p = replace(p, solve_s=time.perf_counter() - t0, wall_limited=p.wall_limited or wall_stops() != stops)
+        if self.use_cache and not p.wall_limited:  # a wall-clock-limited plan is not a function of its key
             self.cache[key] = p
         return p
 
@@ -663,9 +697,10 @@ class Planner:
         if key in self.schedules:
             self.schedule_hits += 1
             return self.schedules[key]
+        stops = wall_stops()
         sch = _schedule(inst, q, self.params)
         self.solves += 1
-        if key is None:
+        if key is None or wall_stops() != stops:  # a schedule the wall clock cut short is not memoised
             return sch
         if len(self.schedules) >= SCHEDULE_MEMO_MAX:
             for k in list(self.schedules)[: SCHEDULE_MEMO_MAX // 2]:  # the oldest half

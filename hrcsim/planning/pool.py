@@ -13,6 +13,10 @@ solves. A plan is a function of its key and those settings alone (fixed seed,
 deterministic limit, no hints), so sharing changes no plan. What a run
 reports as a cache hit stays a repeat within that run (``DecisionPool.seen``),
 so the episode records do not depend on what ran before in the process.
+
+A plan that the wall-clock backstop cut short (``Plan.wall_limited``) is not a
+function of its key: it goes out to the decisions of its own round only and is
+never stored, so a loaded machine cannot pass it to a later round or cell.
 """
 
 from __future__ import annotations
@@ -145,6 +149,7 @@ class DecisionPool:
         self.solved = 0
         self.solve_s = 0.0
         self.statuses: dict[str, int] = {}
+        self.wall_limited = 0  # fresh plans whose solve the wall clock stopped (never stored)
         self._executor = None
         self.crash_marker = None  # tests set a path here to kill one worker
         self.worker_restarts = 0
@@ -196,7 +201,8 @@ class DecisionPool:
             plans = self._solve(list(todo.values()))
             self._count(plans)
             fresh = dict(zip(todo, plans))
-            self._store(fresh)
+            self._store({k: p for k, p in fresh.items() if not p.wall_limited})
+        this_round = dict(fresh)  # every plan solved now, stored or not (a wall-limited one is not)
         hit = np.zeros(len(ds), bool)
         out = []
         for i, (k, d) in enumerate(zip(keys, ds)):
@@ -204,9 +210,11 @@ class DecisionPool:
                 hit[i] = True
             else:
                 self.seen.add(k)
-                self.shared_hits += k not in fresh
+                self.shared_hits += k not in this_round
             p = fresh.pop(k, None)  # a fresh plan goes out once with its solve time, then as a hit
-            out.append(p if p is not None else replace(self._lookup(k, d), solve_s=0.0))
+            if p is None:
+                p = replace(this_round[k] if k in this_round else self._lookup(k, d), solve_s=0.0)
+            out.append(p)
         self.hits += int(hit.sum())
         return out, hit
 
@@ -214,7 +222,8 @@ class DecisionPool:
         p = self.cache.get(k)
         if p is None:  # evicted by another pool of the process since this round began
             p = self.local.plan(d)
-            self._store({k: p})
+            if not p.wall_limited:
+                self._store({k: p})
         return p
 
     def _store(self, plans: dict) -> None:
@@ -231,6 +240,7 @@ class DecisionPool:
         for p in plans:
             self.solve_s += p.solve_s
             self.statuses[p.status] = self.statuses.get(p.status, 0) + 1
+            self.wall_limited += bool(p.wall_limited)
 
     def _solve(self, ds):
         if len(ds) < self.min_batch or self.n_procs <= 1:

@@ -68,6 +68,8 @@ class Engine:
         self.waits_first = True if robot_cfg is None else bool(getattr(robot_cfg, "waits_for_first_action", True))
         self.shared_stock = bool(getattr(scenario, "shared_stock", False))
         self.release_on_selection = bool(getattr(scenario, "release_on_selection", False))
+        # The 2022 code: a correction is finished when selected; its spot is free from the return's start.
+        self.release_correction = bool(getattr(scenario, "release_correction_on_start", False))
         # (round function, batch, devices) already run once: a run's timing counts only the
         # first call of each as compilation, also when a sweep's later cells reuse the engine.
         self.first_calls: set[tuple] = set()
@@ -105,6 +107,7 @@ class Engine:
             r_phase=jnp.int32(R_WAIT_FIRST if self.waits_first else R_NEEDS_PLAN),
             r_act=z,
             r_spot=jnp.int32(-1),
+            r_carry=jnp.int32(-1),
             r_end=INF,
             r_start=zf,
             r_sa_start=INF,
@@ -139,11 +142,14 @@ class Engine:
     def _available(self, s):
         """Empty spots nobody works on whose predecessor holds a block."""
         idx = jnp.arange(task.N_SPOTS)
-        busy = (idx == self._robot_busy_spot(s)) | (idx == self._human_busy_spot(s))
+        robot_busy = self._robot_busy_spot(s)
+        if self.release_correction:  # a spot the robot clears (R3) is free: it places nothing there
+            robot_busy = jnp.where(s.r_act == task.R_RETURN, -1, robot_busy)
+        busy = (idx == robot_busy) | (idx == self._human_busy_spot(s))
         pred = jnp.maximum(self.pred, 0)
         pred_ok = (self.pred < 0) | (s.spot_block[pred] >= 0)
         if self.release_on_selection:  # the 2022 code's precedence: a started predecessor counts as done
-            pred_ok = pred_ok | ((self.pred >= 0) & (self.pred == self._robot_busy_spot(s)))
+            pred_ok = pred_ok | ((self.pred >= 0) & (self.pred == robot_busy))
         return (s.spot_block < 0) & ~busy & pred_ok
 
     def _pending_assignments(self, s):
@@ -280,11 +286,16 @@ class Engine:
         at_r = idx == s.r_spot
         r_place = robot_ev & ((s.r_act == task.R_DO) | (s.r_act == task.R_DO_ASSIGNED))
         r_ret = robot_ev & (s.r_act == task.R_RETURN)
-        returned = s.spot_block[rs]
         block = jnp.where(at_r & r_place, self.colors[rs], block)
-        block = jnp.where(at_r & r_ret, -1, block)
         state = jnp.where(at_r & r_place, task.PLACED_CORRECT, state)
-        state = jnp.where(at_r & r_ret, task.INITIAL, state)
+        if self.release_correction:
+            # The spot was freed when the return started (``_apply_plan``); whatever the human has put
+            # there since stands. The robot brings back the wrong block it went for.
+            returned = s.r_carry
+        else:
+            returned = s.spot_block[rs]
+            block = jnp.where(at_r & r_ret, -1, block)
+            state = jnp.where(at_r & r_ret, task.INITIAL, state)
         rc = jax.nn.one_hot(self.colors[rs], task.N_COLORS, dtype=jnp.int32)
         placed = placed.at[1].add(jnp.where(r_place, rc, 0))
         # A returned wrong block goes back to the human's side via the conveyor.
@@ -309,6 +320,8 @@ class Engine:
         r_phase = jnp.where(robot_ev, R_NEEDS_PLAN, s.r_phase)
         r_phase = jnp.where(h_done & (r_phase == R_IDLE), R_NEEDS_PLAN, r_phase)
         done = (state == task.PLACED_CORRECT).all()
+        if self.release_correction:  # the task ends once the robot has brought back the last wrong block
+            done = done & ~((s.r_phase == R_BUSY) & (s.r_act == task.R_RETURN) & ~robot_ev)
         status = jnp.select(
             [done, t_new > self.timeout, stuck | (n.events >= self.max_events)],
             [task.DONE, task.TIMEOUT, task.STUCK],
@@ -332,6 +345,7 @@ class Engine:
             r_phase=r_phase,
             r_act=jnp.where(robot_ev, task.R_NONE, s.r_act),
             r_spot=jnp.where(robot_ev, -1, s.r_spot),
+            r_carry=jnp.where(robot_ev, -1, s.r_carry),
             r_end=jnp.where(robot_ev, INF, s.r_end),
             r_sa_start=jnp.where(robot_ev, INF, s.r_sa_start),
             r_sa_end=jnp.where(robot_ev, INF, s.r_sa_end),
@@ -435,17 +449,25 @@ class Engine:
         rows = jnp.concatenate([instant(R_REJECT), instant(R_ASSIGN)])
         log, n_log = _log_rows(s.log, s.n_log, rows, jnp.concatenate([reject, assign]))
         start = has & physical
+        ret_start = start & (action == task.R_RETURN)
+        if self.release_correction:  # the 2022 code: the correction counts as done once selected
+            spot_block = jnp.where((idx == sp) & ret_start, -1, s.spot_block)
+            state = jnp.where((idx == sp) & ret_start, task.INITIAL, state)
+        else:
+            spot_block = s.spot_block
         phys, r = self.dyn.robot_starts(ep, s, action, spot, k_dur)
         phys = jax.tree.map(lambda new, old: jnp.where(start, new, old), phys, s.phys)
         return s._replace(
             phys=phys,
             key=jnp.where(has, key, s.key),
             spot_state=state,
+            spot_block=spot_block,
             robot_stock=robot_stock,
             human_stock=human_stock,
             r_phase=jnp.where(has, new_phase, s.r_phase),
             r_act=jnp.where(has, action, s.r_act),
             r_spot=jnp.where(has & physical, spot, s.r_spot),
+            r_carry=jnp.where(start, jnp.where(ret_start, s.spot_block[sp], -1), s.r_carry),
             r_end=jnp.where(start, r.end, s.r_end),
             r_start=jnp.where(has & physical, s.t, s.r_start),
             log=log,

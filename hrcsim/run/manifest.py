@@ -38,7 +38,7 @@ NAME = "manifest.json"
 # Keys that do not change what a cell computes (episode i always uses stream
 # fold_in(seed, i); batches and worker processes do not change a result).
 EXECUTION_KEYS = ("out", "quiet", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool",
-                  "render")
+                  "render", "overwrite")
 ENV_PACKAGES = ("jax", "jaxlib", "numpy", "ortools")
 # hrcsim modules of the output layer (paths relative to the package, or folder prefixes):
 # they cannot change a cell's numbers.
@@ -83,16 +83,18 @@ def _drop(d: dict, dotted: str) -> None:
     d.pop(last, None)
 
 
-def hashed_config(cfg_dict: dict) -> dict:
-    """The part of the config that decides what a cell computes."""
+def hashed_config(cfg_dict: dict, keep: tuple = ()) -> dict:
+    """The part of the config that decides what a cell computes (and the ``EXECUTION_KEYS`` in ``keep``:
+    ``render`` for ``hrcsim render``, whose pictures they are)."""
     d = json.loads(json.dumps(cfg_dict, default=str))
     for k in EXECUTION_KEYS:
-        _drop(d, k)
+        if k not in keep:
+            _drop(d, k)
     return d
 
 
-def config_hash(cfg_dict: dict) -> str:
-    blob = json.dumps(hashed_config(cfg_dict), sort_keys=True, separators=(",", ":"), default=str)
+def config_hash(cfg_dict: dict, keep: tuple = ()) -> str:
+    blob = json.dumps(hashed_config(cfg_dict, keep), sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 

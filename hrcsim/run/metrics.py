@@ -15,6 +15,10 @@ from hrcsim.model import estimator, task
 from hrcsim.model.state import LOG_COLUMNS
 
 AGENTS = ("human", "robot")
+# An episode still running when its batch reached the round cap (``simulate.max_rounds``): set on
+# the host, after the engine's own statuses (task.STATUS_NAMES), so that no record stays "running".
+STATUS_ROUND_CAP = "round_cap"
+FINAL_STATUSES = (*task.STATUS_NAMES[1:], STATUS_ROUND_CAP)  # done, timeout, stuck, round_cap
 
 
 def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
@@ -33,6 +37,9 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
     final_p_f, final_p_e = estimator.host_means(est, np.asarray(final.belief.b_f)[keep],
                                                 np.asarray(final.belief.b_e)[keep], dtype=np.float32)
     measured = dyn.measures(final.phys)
+    names = np.array(task.STATUS_NAMES, dtype=object)[status]
+    round_cap = np.asarray(host.get("round_cap", np.zeros(len(status), bool)), bool)
+    names[round_cap] = STATUS_ROUND_CAP
     d = {
         "episode": table.index[rows],
         "cell": table.cell[rows],
@@ -44,7 +51,7 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
         "pattern": cfg.scenario.pattern,
         "dynamics": cfg.dynamics.name,
         "seed": int(cfg.seed),
-        "status": [task.STATUS_NAMES[s] for s in status],
+        "status": list(names),
         "makespan": np.where(status == task.DONE, t_end, np.nan),
         "t_end": t_end,
         "n_human_errors": wrong_p + wrong_a,
@@ -69,6 +76,7 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
         **{name: col[keep] for name, col in measured._asdict().items()},
         "cache_hits": host["cache_hits"],
         "n_fallback_plans": host["fallbacks"],
+        "n_wall_limited_plans": host.get("wall_limited", np.zeros(len(status), np.int64)),
         "final_p_f": final_p_f,
         "final_p_e": final_p_e,
     }

@@ -8,6 +8,11 @@ functions compile once. When JAX sees several devices, each batch is split
 across them along the episode axis (``Rounds``; docs/performance.md). With an
 output folder, the records are streamed to Parquet batch by batch, so memory
 does not grow with the number of episodes (``results.ParquetStream``).
+
+The rounds of a batch are capped at ``episode.max_events`` (``max_rounds``);
+an episode still running when its batch reaches the cap ends with the status
+``round_cap`` (``metrics.STATUS_ROUND_CAP``), never as ``running``, and the run's
+health check (``hrcsim.run.health``) reports it.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from hrcsim import dynamics
-from hrcsim.run import engine, metrics, population, results
+from hrcsim.run import engine, health, metrics, population, results
 from hrcsim.model import scenario, task
 from hrcsim.planning.pool import DecisionPool
 
@@ -127,6 +132,11 @@ def build(cfg):
     scen, eng = _ENGINES[key]
     pool = DecisionPool(cfg.solver, cfg.planner, scen)
     return scen, eng, pool
+
+
+def max_rounds(cfg) -> int:
+    """The cap on a batch's rounds: ``episode.max_events`` (every round of a running episode has an event)."""
+    return int(cfg.episode.max_events)
 
 
 def _timed(fn, *args):
@@ -271,6 +281,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
     when the run is complete), and only the episode table is kept in memory.
     """
     t_start = time.perf_counter()
+    health.allowed_share(cfg)  # a bad solver.max_fallback_share fails before the work, not after it
     mesh = device_mesh(cfg)
     scen, eng, pool = build(cfg)
     if table is None:
@@ -294,9 +305,15 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             ep = rounds.put(ep)
             hits = np.zeros(batch, np.int64)
             fallbacks = np.zeros(batch, np.int64)
+            wall = np.zeros(batch, np.int64)
+            capped = False
             state, dt = _timed(rounds.init, ep)
             _account(timing, compiled, ("init", *shape), dt, "stepping_s")
-            for _ in range(int(cfg.episode.max_events)):
+            cap = max_rounds(cfg)
+            for k in range(cap + 1):
+                if k == cap:  # the cap reached with decisions still pending: what runs ends as round_cap
+                    capped = True
+                    break
                 state, dt = _timed(rounds.advance, ep, state)
                 _account(timing, compiled, ("advance", *shape), dt, "stepping_s")
                 t0 = time.perf_counter()
@@ -315,6 +332,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
                 for i, p, h in zip(pend, plans, hit):
                     hits[i] += h
                     fallbacks[i] += p.status == "fallback"
+                    wall[i] += bool(p.wall_limited)
                 arrays = engine.stack_plans(plans, pend, batch, p_f, p_e)
                 arrays = rounds.put_plans(arrays)
                 state, dt = _timed(rounds.apply, ep, state, *arrays)
@@ -328,7 +346,8 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             keep = slice(0, len(rows))
             # Wall-clock solve times are kept only in the run's timing, so that the
             # episode records repeat bit for bit.
-            host = {"cache_hits": hits[keep], "fallbacks": fallbacks[keep]}
+            host = {"cache_hits": hits[keep], "fallbacks": fallbacks[keep], "wall_limited": wall[keep],
+                    "round_cap": capped & (np.asarray(final.status)[keep] == task.RUNNING)}
             frame = metrics.episode_frame(final, keep, table, rows, cfg, host, eng.dyn)
             frames.append(frame)
             traj = metrics.trajectory_frame(final, keep, rows)
@@ -350,7 +369,8 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
         for s in sinks.values():
             s.abort()  # after a commit: nothing left to drop
     timing.total_s = time.perf_counter() - t_start
-    stats = {"solved": pool.solved, "cache_hits": pool.hits, "statuses": dict(pool.statuses), "solve_s": pool.solve_s}
+    stats = {"solved": pool.solved, "cache_hits": pool.hits, "statuses": dict(pool.statuses), "solve_s": pool.solve_s,
+             "wall_limited": pool.wall_limited}
     return RunResult(
         episodes=pd.concat(frames, ignore_index=True),
         trajectories=None if sinks else pd.concat(trajs, ignore_index=True),

@@ -5,11 +5,23 @@ row against a fixed schema (exact header, type and allowed values of each
 column), and only then turned into a pandas frame. A bad row raises
 ``StudyDataError`` naming the file, the 1-based line (the CSV header is line 1)
 and the problem. The column meanings are in ``study/README.md``.
+
+A file can fit its schema and still not be the file it should be (a CSV cut at
+a line boundary reads as a shorter, valid file). So a folder's files are then
+checked against an **integrity record** (rows, bytes and SHA-256 per file,
+``check_integrity``): a ``manifest.json`` beside them when there is one
+(``write_integrity_record`` writes it), else the record of the public study
+set whose files these are, shipped in ``hrcsim/data/study_manifest.json``
+(``write_known_records`` makes it from the real folders). A file that differs
+from its record is refused, naming the file and what differs. Every session is
+then checked for completeness (``incomplete_sessions``): its rows are as many
+as ``tasks.csv`` says, and its actions fill the 20 spots.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -354,6 +366,198 @@ def read_patterns(path: Path) -> dict[str, list[str]]:
     return out
 
 
+# ---------------------------------------------------------------------------
+# Integrity records: rows, bytes and SHA-256 of every file of a study folder
+
+INTEGRITY_FORMAT = "hrcsim-study-data/1"
+INTEGRITY_FILE = "manifest.json"  # a folder's own record, beside its files
+KNOWN_RECORDS = Path(__file__).resolve().parents[1] / "data" / "study_manifest.json"  # the public sets
+DATA_FILES = (*SCHEMAS, BELIEF_FILE, PATTERN_FILE)
+SHARED_FILES = (PATTERN_FILE,)  # the same in every set: it does not say which set a folder is
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _rows(path: Path) -> int | None:
+    """Data rows of a file: CSV records after the header, non-empty JSON Lines; None for a JSON file."""
+    if path.suffix == ".csv":
+        with path.open(newline="", encoding="utf-8") as fh:
+            return max(0, sum(1 for _ in csv.reader(fh)) - 1)
+    if path.suffix == ".jsonl":
+        with path.open(encoding="utf-8") as fh:
+            return sum(1 for line in fh if line.strip())
+    return None
+
+
+def file_record(path: Path) -> dict:
+    """{"rows", "bytes", "sha256"} of one file."""
+    path = Path(path)
+    return {"rows": _rows(path), "bytes": path.stat().st_size, "sha256": _sha256(path)}
+
+
+def integrity_record(folder: str | Path) -> dict:
+    """The integrity record of a study folder: the record of each of its data files (``DATA_FILES``)."""
+    root = Path(folder)
+    missing = [n for n in DATA_FILES if not (root / n).is_file()]
+    if missing:
+        raise StudyDataError(f"{root}: no {', '.join(missing)}: not a complete study folder")
+    return {"format": INTEGRITY_FORMAT, "files": {n: file_record(root / n) for n in DATA_FILES}}
+
+
+def write_integrity_record(folder: str | Path) -> Path:
+    """Write ``manifest.json`` beside the files of ``folder`` (its own record, which then wins over the
+    shipped ones): for a study folder of your own, or one meant to differ from the public set."""
+    path = Path(folder) / INTEGRITY_FILE
+    path.write_text(json.dumps(integrity_record(folder), indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+def write_known_records(study_root: str | Path | None = None, dest: str | Path = KNOWN_RECORDS) -> Path:
+    """Make ``hrcsim/data/study_manifest.json`` from the real study folders: the record of every folder
+    of ``study_root`` (default ``default_study_dir()``) that holds a ``tasks.csv``, by folder name.
+
+    Run it once when the public data change (``python -c "from hrcsim.userstudy.data import
+    write_known_records; write_known_records()"``); the files are read, never written."""
+    root = Path(study_root) if study_root is not None else default_study_dir()
+    sets = {d.name: integrity_record(d)["files"] for d in sorted(root.iterdir())
+            if d.is_dir() and (d / "tasks.csv").is_file()}
+    if not sets:
+        raise StudyDataError(f"{root}: no study folder (a folder with tasks.csv) in it")
+    out = {"format": INTEGRITY_FORMAT, "source": "lead-follow cobot user study, converted logs (study/README.md)",
+           "made_by": "hrcsim.userstudy.data.write_known_records", "sets": sets}
+    dest = Path(dest)
+    dest.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return dest
+
+
+def _known_sets() -> dict:
+    try:
+        obj = json.loads(KNOWN_RECORDS.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return obj.get("sets", {}) if isinstance(obj, dict) and obj.get("format") == INTEGRITY_FORMAT else {}
+
+
+@dataclass(frozen=True)
+class Integrity:
+    """How a folder's files were checked: against which record, or not at all (``record`` None)."""
+
+    record: str | None  # "manifest.json beside the files", "the public study set 'dev' (...)", or None
+    files: int = 0
+
+    @property
+    def verified(self) -> bool:
+        return self.record is not None
+
+    def text(self) -> str:
+        if not self.verified:
+            return ("not checked: no manifest.json beside the files, and they are no known study set's "
+                    "(hrcsim/data/study_manifest.json)")
+        return f"{self.files} files match {self.record}"
+
+
+def _differences(root: Path, expected: dict) -> list[str]:
+    """What differs between the files of ``root`` and a record ({name: {"rows", "bytes", "sha256"}})."""
+    out = []
+    for name in DATA_FILES:
+        rec = expected.get(name)
+        if rec is None:
+            out.append(f"{name}: not in the record")
+            continue
+        path = root / name
+        if not path.is_file():
+            out.append(f"{name}: file missing")
+            continue
+        got = file_record(path)
+        if got["sha256"] == rec.get("sha256"):
+            continue
+        parts = []
+        if got["rows"] != rec.get("rows"):
+            parts.append(f"{got['rows']} data rows, the record has {rec.get('rows')}")
+        if got["bytes"] != rec.get("bytes"):
+            parts.append(f"{got['bytes']} bytes, the record has {rec.get('bytes')}")
+        parts.append(f"SHA-256 {got['sha256'][:12]}..., the record has {str(rec.get('sha256'))[:12]}...")
+        out.append(f"{name}: " + ", ".join(parts))
+    return out
+
+
+def check_integrity(folder: str | Path) -> Integrity:
+    """Check a study folder's files against their integrity record; raises ``StudyDataError`` naming each
+    file that differs and how.
+
+    The record is ``manifest.json`` beside the files when present; else the shipped record of the public
+    set (``KNOWN_RECORDS``) that any of the folder's own files (``patterns.json``, the same in every set,
+    aside) match byte for byte. A folder that matches neither is not checked (``Integrity.verified`` false)."""
+    root = Path(folder)
+    own = root / INTEGRITY_FILE
+    if own.is_file():
+        try:
+            obj = json.loads(own.read_text(encoding="utf-8"))
+        except ValueError as err:
+            raise StudyDataError(f"{INTEGRITY_FILE}: not valid JSON ({err})") from None
+        if not isinstance(obj, dict) or obj.get("format") != INTEGRITY_FORMAT or not isinstance(obj.get("files"), dict):
+            raise StudyDataError(f"{INTEGRITY_FILE}: not a study integrity record (format {INTEGRITY_FORMAT!r})")
+        where, expected = f"{INTEGRITY_FILE} beside the files", obj["files"]
+    else:
+        sets = _known_sets()
+        shas = {n: _sha256(root / n) for n in DATA_FILES if n not in SHARED_FILES and (root / n).is_file()}
+        score = {name: sum(rec.get(n, {}).get("sha256") == h for n, h in shas.items()) for name, rec in sets.items()}
+        best = max(score, key=score.get, default=None)
+        if best is None or score[best] == 0:
+            return Integrity(None)
+        where, expected = f"the public study set {best!r} (hrcsim/data/study_manifest.json)", sets[best]
+    diff = _differences(root, expected)
+    if diff:
+        raise StudyDataError(f"{root}: the files do not match {where}: " + "; ".join(diff)
+                             + ". Restore them, or, if they are meant to differ, write their own record beside "
+                               "them (hrcsim.userstudy.data.write_integrity_record)")
+    return Integrity(where, len(DATA_FILES))
+
+
+# ---------------------------------------------------------------------------
+# Completeness of each session
+
+
+def incomplete_sessions(frames: "StudyFrames") -> dict[tuple[int, int], str]:
+    """{(id, task): why} of the sessions whose logs do not reach the end of the task: fewer (or more)
+    rows than ``tasks.csv`` counts for them, or actions that do not fill the 20 spots
+    (h_Human + h_Assigned_to_Human + r_Robot + r_Assigned_to_Robot + r_Human_by_Robot - h_Wrong_Return,
+    study/README.md; 20 in every real session)."""
+    keys = frames.session_keys()
+
+    def per_session(df: pd.DataFrame, by=None) -> pd.DataFrame:
+        g = df.groupby(["id", "task"] + ([by] if by else [])).size()
+        g = g.unstack(fill_value=0) if by else g.to_frame("n")
+        return g.reindex(keys, fill_value=0)
+
+    h = per_session(frames.human_actions, "type")
+    r = per_session(frames.robot_actions, "type")
+    counts = {"human_actions.csv": (per_session(frames.human_actions)["n"], "n_human_actions"),
+              "robot_actions.csv": (per_session(frames.robot_actions)["n"], "n_robot_actions"),
+              "estimates.csv": (per_session(frames.estimates)["n"], "n_estimates")}
+
+    def col(df, c):
+        return df[c] if c in df else pd.Series(0, index=df.index)
+
+    filled = (col(h, "Human") + col(h, "Assigned_to_Human") + col(r, "Robot") + col(r, "Assigned_to_Robot")
+              + col(r, "Human_by_Robot") - col(h, "Wrong_Return"))
+    tasks = frames.tasks.set_index(["id", "task"])
+    out = {}
+    for key in keys:
+        why = []
+        for name, (n, column) in counts.items():
+            want = int(tasks.at[key, column])
+            if int(n.loc[key]) != want:
+                why.append(f"{name} has {int(n.loc[key])} of its rows, tasks.csv {column} says {want}")
+        if int(filled.loc[key]) != N_SPOTS:
+            why.append(f"its actions fill {int(filled.loc[key])} of {N_SPOTS} spots")
+        if why:
+            out[(int(key[0]), int(key[1]))] = "; ".join(why)
+    return out
+
+
 @dataclass(frozen=True)
 class StudyFrames:
     """The typed tables of one study folder."""
@@ -366,14 +570,16 @@ class StudyFrames:
     estimates: pd.DataFrame
     beliefs: pd.DataFrame
     patterns: dict[str, list[str]]
+    integrity: Integrity = Integrity(None)  # how the files were checked against their record
 
     def session_keys(self) -> list[tuple[int, int]]:
         """(id, task) of every session, in tasks.csv order."""
         return list(zip(self.tasks["id"], self.tasks["task"]))
 
 
-def load_study(path: str | Path) -> StudyFrames:
-    """Load and validate every file of a study folder."""
+def load_study(path: str | Path, integrity: bool = True) -> StudyFrames:
+    """Load and validate every file of a study folder; then (``integrity``) check the files against
+    their integrity record (``check_integrity``), refusing a folder whose files differ from it."""
     root = Path(path)
     if not root.is_dir():
         raise StudyDataError(f"{root}: not a folder")
@@ -399,6 +605,8 @@ def load_study(path: str | Path) -> StudyFrames:
         _check_sorted(frames[name], root / name, ["id", "task"])
 
     beliefs = read_beliefs(root / BELIEF_FILE, sessions)
+    patterns = read_patterns(root / PATTERN_FILE)
+    checked = check_integrity(root) if integrity else Integrity(None)
 
     return StudyFrames(
         path=root,
@@ -408,7 +616,8 @@ def load_study(path: str | Path) -> StudyFrames:
         robot_actions=frames["robot_actions.csv"],
         estimates=frames["estimates.csv"],
         beliefs=beliefs,
-        patterns=read_patterns(root / PATTERN_FILE),
+        patterns=patterns,
+        integrity=checked,
     )
 
 

@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from hrcsim.userstudy.oep import oep
-from hrcsim.userstudy.data import StudyFrames, load_study
+from hrcsim.userstudy.data import StudyDataError, StudyFrames, incomplete_sessions, load_study
 from hrcsim.model.estimator import follow_class, follow_observed
 from hrcsim.model.task import F_ASSIGN, F_FOLLOW, F_OTHER
 
@@ -641,11 +641,20 @@ def compare_session(s: Session, rep: dict, steps: list[Step]) -> dict:
 
 
 def replay_study(frames: StudyFrames, rules: ReplayRules = DEFAULT_RULES) -> tuple[pd.DataFrame, dict]:
-    """Replay every session: (one row per session, {(id, task): trajectory dict})."""
+    """Replay every complete session: (one row per session, {(id, task): trajectory dict}).
+
+    A session whose logs do not reach the end of the task (``data.incomplete_sessions``) is not
+    replayed: ``df.attrs["left_out"]`` = {"id/task": why}. Raises ``StudyDataError`` when none is left."""
     _check_rules(rules)
     runner = _Runner(rules)
     rows, trajectories = [], {}
-    for s in sessions_of(frames):
+    incomplete = incomplete_sessions(frames)
+    left_out = {f"{i}/{t}": why for (i, t), why in sorted(incomplete.items())}  # str keys: attrs go into Parquet
+    sessions = [s for s in sessions_of(frames) if (s.id, s.task) not in incomplete]
+    if not sessions:
+        raise StudyDataError(f"{frames.path}: no session reaches the end of the task, nothing to replay ("
+                             + _left_out_text(left_out) + ")")
+    for s in sessions:
         steps = build_steps(s, rules)
         rep = runner.run(s, steps)
         rows.append(compare_session(s, rep, steps))
@@ -653,7 +662,16 @@ def replay_study(frames: StudyFrames, rules: ReplayRules = DEFAULT_RULES) -> tup
             "t_norm": s.est_t_norm, "p_f_logged": s.est_p_f, "p_e_logged": s.est_p_e,
             "p_f": rep["p_f"], "p_e": rep["p_e"], "repeat_of_prev": s.est_repeat,
         }
-    return pd.DataFrame(rows), trajectories
+    df = pd.DataFrame(rows)
+    df.attrs["left_out"] = left_out
+    return df, trajectories
+
+
+def _left_out_text(left_out: dict, limit: int | None = None) -> str:
+    """``id/task (why)`` of each session left out, at most ``limit`` of them."""
+    items = list(left_out.items())
+    text = ", ".join(f"{key} ({why})" for key, why in items[:limit])
+    return text + (f", and {len(items) - limit} more" if limit is not None and len(items) > limit else "")
 
 
 def replay_folder(path: str | Path, rules: ReplayRules = DEFAULT_RULES) -> pd.DataFrame:
@@ -690,8 +708,11 @@ def _verdict(holds: bool | None) -> str:
 def summarise(df: pd.DataFrame) -> dict:
     """Headline numbers of one replay."""
     gm = group_means(df)
+    left_out = df.attrs.get("left_out") or {}
     return {
         "n_sessions": int(len(df)),
+        "n_left_out": len(left_out),
+        "left_out": list(left_out),
         "median_mae_p_f": float(df["mae_p_f"].median()),
         "p90_mae_p_f": float(df["mae_p_f"].quantile(0.9)),
         "median_mae_p_e": float(df["mae_p_e"].median()),
@@ -825,7 +846,7 @@ def _md_table(df: pd.DataFrame) -> str:
 
 def write_report(df: pd.DataFrame, trajectories: dict, out_dir: str | Path,
                  effects: pd.DataFrame | None = None, source: str = "",
-                 alternative: tuple[str, dict] | None = None) -> dict:
+                 alternative: tuple[str, dict] | None = None, integrity: str = "") -> dict:
     """Write replay.parquet, replay_trajectories.parquet, replay.md and figures/replay_p_f.png.
 
     ``effects`` (from ``rule_effects``) adds the rule table; ``alternative``
@@ -849,6 +870,17 @@ def write_report(df: pd.DataFrame, trajectories: dict, out_dir: str | Path,
         "change points (rows with repeat_of_prev == 0); `*_all` columns use every row. "
         "Rules: see docs/replay.md.",
         "",
+        f"Integrity of the files: {integrity or 'not recorded'}.",
+        "",
+    ]
+    left_out = df.attrs.get("left_out") or {}
+    if left_out:
+        lines += [
+            f"**{len(left_out)} session(s) left out**: their logs do not reach the end of the task, so they "
+            "are not replayed: " + _left_out_text(left_out) + ".",
+            "",
+        ]
+    lines += [
         "## Headline",
         "",
         "| measure | p_f | p_e |",
@@ -906,16 +938,27 @@ def run_replay(data: str, out: str, rules: ReplayRules = DEFAULT_RULES, effects:
     if effects:
         _, alt_traj = replay_study(frames, RULE_VARIANTS[FIGURE_ALTERNATIVE])
         alt = (FIGURE_ALTERNATIVE, alt_traj)
-    summary = write_report(df, traj, out, effects=table, source=str(data), alternative=alt)
+    summary = write_report(df, traj, out, effects=table, source=str(data), alternative=alt,
+                           integrity=frames.integrity.text())
+    summary["integrity"] = frames.integrity.text()
     if not quiet:
+        left_out = df.attrs.get("left_out") or {}
+        if left_out:
+            print(f"WARNING: {len(left_out)} session(s) left out, their logs do not reach the end of the task: "
+                  + _left_out_text(left_out, 5))
+        if not frames.integrity.verified:
+            print(f"WARNING: integrity of {data} {frames.integrity.text()}")
         print(
-            f"replayed {summary['n_sessions']} sessions from {data}: "
+            f"replayed {summary['n_sessions']} sessions from {data}"
+            + (f" ({summary['n_left_out']} left out: {', '.join(summary['left_out'])})" if left_out else "")
+            + ": "
             f"MAE p_f median {summary['median_mae_p_f']:.2g} (p90 {summary['p90_mae_p_f']:.2g}), "
             f"p_e median {summary['median_mae_p_e']:.2g} (p90 {summary['p90_mae_p_e']:.2g}); "
             f"oep corr {summary['oep_corr']:.4f}; "
             f"{' < '.join(INTERVIEW_ORDER)} {_verdict(summary['ordering_replayed'])}; "
             f"report in {out}"
         )
+        print(f"  integrity: {frames.integrity.text()}")
     return summary
 
 

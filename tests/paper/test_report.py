@@ -295,12 +295,86 @@ def test_cells_that_differ_only_in_the_seed_are_pooled(tmp_path):
     col = report.collect(tmp_path)
     assert len(col.groups) == 1
     tcells, pooled = report.table_cells(col)
-    assert len(tcells[("adaptive", 0.3, 0.1)]) == 2 * N and list(pooled.values())[0] == [
-        "pf0.3_pe0.1_adaptive_seed0", "pf0.3_pe0.1_adaptive_seed1"]
+    assert len(tcells[("adaptive", 0.3, 0.1)]) == 2 * N
+    assert [(p.name, p.seed, p.n) for p in pooled[("adaptive", 0.3, 0.1)]] == [
+        ("pf0.3_pe0.1_adaptive_seed0", 0, N), ("pf0.3_pe0.1_adaptive_seed1", 1, N)]
     report.build(tmp_path, figures=False)
     t3 = (tmp_path / "table3.md").read_text()
-    assert f"({2 * N})" in t3 and "Pooled cells (same config but for the seed" in t3
+    assert f"({2 * N})" in t3 and "Pooled over seeds (folders whose configs differ in nothing but the seed" in t3
+    assert (f"- adaptive, P_follow 0.3, P_error 0.1: N = {2 * N} = {N} (seed 0, `pf0.3_pe0.1_adaptive_seed0`) + "
+            f"{N} (seed 1, `pf0.3_pe0.1_adaptive_seed1`)") in t3
     assert not (tmp_path / "groups").exists()
+
+
+def test_runs_of_other_dynamics_seeds_and_n_are_never_one_cell(tmp_path):
+    """One folder, one (planner, P_follow, P_error): event at seeds 0 and 1 (N 20 each), mjx at seed 0,
+    event with N 10. Only the two event seeds of N 20 are pooled, and the table says how."""
+    rng = np.random.default_rng(0)
+    fake_cell(tmp_path, "event_s0", "adaptive", 0.3, 0.1, rng, seed=0, errors=np.ones(N),
+              config={"dynamics": {"name": "event"}})
+    fake_cell(tmp_path, "event_s1", "adaptive", 0.3, 0.1, rng, seed=1, errors=np.ones(N),
+              config={"dynamics": {"name": "event"}})
+    fake_cell(tmp_path, "mjx_s0", "adaptive", 0.3, 0.1, rng, seed=0, errors=np.full(N, 5),
+              config={"dynamics": {"name": "mjx"}})
+    fake_cell(tmp_path, "event_n10", "adaptive", 0.3, 0.1, rng, seed=2, n=10, errors=np.full(10, 9),
+              config={"dynamics": {"name": "event"}})
+    r = report.build(tmp_path, figures=False)
+    col = r["collection"]
+    assert sorted(len(g.cells) for g in col.groups) == [1, 1, 2]
+    notes = {}
+    for g in col.groups:
+        tcells, pooled = report.table_cells(g)
+        ep = tcells[("adaptive", 0.3, 0.1)]
+        assert ep.n_human_errors.nunique() == 1  # never episodes of two runs that differ in more than the seed
+        t3 = (tmp_path / "groups" / g.slug / "table3.md").read_text()
+        notes[len(g.cells)] = ("Pooled over seeds" in t3, t3)
+    assert not notes[1][0]
+    assert notes[2][0] and f"N = {2 * N} = {N} (seed 0, `event_s0`) + {N} (seed 1, `event_s1`)" in notes[2][1]
+
+
+@pytest.mark.parametrize("a,b,words", [
+    ({"planner": {"fixed_p_e": 0.0}}, {"planner": {"fixed_p_e": 0.35}}, ["planner.fixed_p_e (0.0 vs 0.35)"]),
+    ({"planner": {"adaptive": True}}, {"planner": {"adaptive": False}}, ["planner.adaptive (true vs false)"]),
+])
+def test_cells_of_one_table_cell_that_differ_in_more_than_the_seed_are_refused(tmp_path, a, b, words):
+    """Keys that name the cell (the planner's own) may differ between planners, never inside one table
+    cell: two such folders under one planner name are an error, not a pooled cell."""
+    rng = np.random.default_rng(0)
+    fake_cell(tmp_path, "x_seed0", "nonadaptive_e0", 0.3, 0.1, rng, seed=0, config=a)
+    fake_cell(tmp_path, "x_seed1", "nonadaptive_e0", 0.3, 0.1, rng, seed=1, config=b)
+    with pytest.raises(report.ReportError, match="may not be pooled") as err:
+        report.build(tmp_path, figures=False)
+    for w in ("x_seed0", "x_seed1", "(nonadaptive_e0, P_follow 0.3, P_error 0.1)", *words):
+        assert w in str(err.value), str(err.value)
+
+
+def test_cells_whose_manifests_record_no_config_are_never_pooled(tmp_path):
+    rng = np.random.default_rng(0)
+    for s in (0, 1):
+        d = fake_cell(tmp_path, f"old{s}", "adaptive", 0.3, 0.1, rng, seed=s)
+        m = manifest.load(d)
+        m.pop("config")
+        (d / manifest.NAME).write_text(__import__("json").dumps(m))
+    with pytest.raises(report.ReportError, match="records no config"):
+        report.build(tmp_path, figures=False)
+
+
+def test_a_partial_grid_names_the_missing_cells_of_each_finding(tmp_path):
+    """P_error 0.4 and P_follow 0.6 missing, and one planner: no finding can be tested."""
+    rng = np.random.default_rng(0)
+    for pf in (0.3, 0.9):
+        for pe in (0.1, 0.8):
+            fake_cell(tmp_path, f"pf{pf}_pe{pe}_adaptive", "adaptive", pf, pe, rng)
+    r = report.build(tmp_path, figures=False)
+    assert [ok for ok, _ in r["findings"]] == [None] * 5
+    f = (tmp_path / "findings.md").read_text()
+    items = [line for line in f.splitlines() if re.match(r"\d\. \*\*", line)]
+    assert all(line.split(":")[0].endswith("**Not testable**") for line in items)
+    assert "23 of 27 cells missing: non-adaptive, α_e=0 (0.3, 0.1)" in items[0]
+    assert "adaptive (0.3, 0.4)" in items[0] and "adaptive (0.6, 0.1)" in items[0]
+    assert "2 of 3 cells missing: non-adaptive, α_e=0 (0.3, 0.1), non-adaptive, α_e=0.35 (0.3, 0.1)." in items[2]
+    assert "7 of 9 cells missing" in items[3] and "adaptive (0.3, 0.4)" in items[3]
+    assert "7 of 9 cells missing" in items[4] and "adaptive (0.9, 0.4)" in items[4]
 
 
 # --- the time-ratio view -------------------------------------------------------------------------

@@ -212,8 +212,8 @@ def test_frame_times_cover_the_episode_within_the_cap():
 @pytest.mark.parametrize(
     "override, words",
     [
-        ("render.height=10", ["render.height=10", "[120, 2160]"]),
-        ("render.frame_period_s=0", ["render.frame_period_s=0", "positive"]),
+        ("render.height=10", ["render.height=10", ">= 120 and <= 2160"]),
+        ("render.frame_period_s=0", ["render.frame_period_s=0", "> 0"]),
         ("render.max_frames=0", ["render.max_frames=0", ">= 1"]),
         ("render.fps=500", ["render.fps=500", "(0, 100]"]),
         ("episode_index=-1", ["episode_index=-1", ">= 0"]),

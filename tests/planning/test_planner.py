@@ -565,6 +565,37 @@ def test_models_skip_the_pre_pep8_aliases_that_cpmodel_binds():
     assert s.solve(m) == cp_model.OPTIMAL and s.value(x) == 0
 
 
+def test_a_plan_the_wall_clock_cut_short_is_flagged_and_never_cached(scen, monkeypatch):
+    """A solve stopped by the wall-clock backstop (not the deterministic limit) depends on the machine's
+    load: its plan says so and stays out of the plan cache and the schedule memo."""
+    from ortools.sat.python import cp_model
+
+    d = random_decision(np.random.default_rng(31), scen, n_left=12)
+    pl = P.Planner(SolverConfig())
+    real = cp_model.CpSolver.solve
+
+    def loaded(self, model, *a, **k):  # the search ran, then the wall clock stopped it before any proof
+        res = real(self, model, *a, **k)
+        return cp_model.FEASIBLE if res == cp_model.OPTIMAL else res
+
+    monkeypatch.setattr(cp_model.CpSolver, "solve", loaded)
+    plan = pl.plan(d)
+    assert plan.wall_limited and plan.status == P.STATUS_FEASIBLE
+    assert not pl.cache and not pl.schedules
+    monkeypatch.setattr(cp_model.CpSolver, "solve", real)
+    again = pl.plan(d)  # solved again, not taken from a cache
+    assert not again.wall_limited and again.status == P.STATUS_OPTIMAL and pl.cache_hits == 0
+    assert len(pl.cache) == 1 and pl.plan(d).solve_s == 0.0 and pl.cache_hits == 1
+
+
+def test_a_solve_stopped_by_the_deterministic_limit_is_not_wall_limited(scen):
+    """The deterministic limit repeats on any machine: its fallback plans are cached as before."""
+    d = random_decision(np.random.default_rng(32), scen, n_left=12)
+    pl = P.Planner(SolverConfig(deterministic_limit=1e-7))
+    plan = pl.plan(d)
+    assert plan.status == P.STATUS_FALLBACK and not plan.wall_limited and len(pl.cache) == 1
+
+
 def test_every_solver_config_key_reaches_the_cpsat_parameters():
     cfg = SolverConfig(time_limit_s=1.5, deterministic_limit=0.7, seed=9, num_search_workers=3, presolve=True)
     params = P.Planner(cfg).params

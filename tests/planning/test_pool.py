@@ -164,3 +164,34 @@ def test_non_adaptive_episodes_get_the_fixed_allocation_rule():
     s0, s035, s_adaptive = episodes("spec")
     assert not s0.equals(s035)
     assert adaptive.equals(s_adaptive)
+
+
+def test_plans_cut_short_by_the_wall_clock_never_reach_a_later_pool(monkeypatch):
+    """A loaded machine: CP-SAT stops every search at the wall clock with nothing found. Those plans
+    (greedy fallbacks) go out to their own round, flagged, and are kept out of the shared store, so a
+    later cell with the same settings on an idle machine solves the decisions again."""
+    pool.clear_shared_plans()
+    cfg = compose_cfg("solver.processes=1")
+    _, _, ds = _decisions(10, seed=5)
+    scen = scenario.build(cfg.scenario, cfg.robot)
+    idle = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    assert all(p.status in (planner.STATUS_OPTIMAL, planner.STATUS_FEASIBLE) for p in idle)
+    real = planner._solver
+
+    def starved(params, *a):  # the same settings, but the machine leaves the search no wall time
+        s = real(params, *a)
+        s.parameters.max_time_in_seconds = 1e-9
+        return s
+
+    with monkeypatch.context() as m:
+        m.setattr(planner, "_solver", starved)
+        loaded = pool.DecisionPool(cfg.solver, cfg.planner, scen)
+        plans, _ = loaded.plan(ds + ds[:2])
+    assert all(p.status == planner.STATUS_FALLBACK and p.wall_limited for p in plans)
+    assert loaded.wall_limited == len(ds) and not pool.shared_plans(cfg.solver)
+    later = pool.DecisionPool(cfg.solver, cfg.planner, scen)
+    again, hit = later.plan(ds)
+    assert later.solved == len(ds) and later.shared_hits == 0 and not hit.any()
+    assert _same(again, idle) and not any(p.wall_limited for p in again)
+    assert len(pool.shared_plans(cfg.solver)) == len(ds)  # these are stored
+    pool.clear_shared_plans()

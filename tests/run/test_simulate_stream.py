@@ -145,4 +145,5 @@ def test_sigint_to_a_run_leaves_no_partial_parquet(tmp_path):
             proc.wait()
     assert proc.returncode == 130, (proc.returncode, stderr)
     assert "interrupted" in stderr and "Traceback" not in stderr, stderr
-    assert list(out.iterdir()) == []  # no final Parquet, no temp file, no manifest
+    # No final Parquet, no temp file, no manifest: only the folder's lock and Hydra's job log.
+    assert sorted(p.name for p in out.iterdir() if p.name not in (".hrcsim-lock", ".hrcsim-lock.json")) in ([], ["cli.log"])

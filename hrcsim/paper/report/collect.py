@@ -2,11 +2,15 @@
 table cells pooled from them, and the world and options their manifests record.
 
 Every folder under the root with a ``manifest.json`` that verifies (files present, sizes and
-checksums as recorded) is a cell, whatever its name; folders without one are listed and left out.
+checksums as recorded) is a cell, whatever its name; folders without one are listed and left out
+(a degraded run's manifest does not verify: it is left out with what degraded it, ``hrcsim.run.health``).
 Cells are grouped by their config without the keys that place them in a table (``CELL_KEYS``):
-cells of one group that differ only in the seed are pooled, cells of two groups never are.
+cells of one group that differ only in the seed are pooled, cells of two groups never are, and two
+cells of one table cell that differ in anything but the seed (or whose manifests do not say) are an
+error, never pooled (``table_cells``).
 
-May import: ``hrcsim.run.manifest``, ``hrcsim.paper.sweep`` (cell names), ``report.common``.
+May import: ``hrcsim.run.manifest``, ``hrcsim.run.health``, ``hrcsim.paper.sweep`` (cell names),
+``report.common``.
 """
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ import pandas as pd
 
 from hrcsim.paper import sweep
 from hrcsim.paper.report.common import ReportError, level
-from hrcsim.run import manifest
+from hrcsim.run import health, manifest
 
 # Keys of a cell's config that name the cell inside its group: everything else (but the seed and the
 # keys that only say how a run executes) must be equal for two cells to share a table or be pooled.
@@ -116,7 +120,7 @@ def collect(root) -> Collection:
         rel = str(d.relative_to(root)) or "."
         v = manifest.verify(d, same_code=False)
         if not v.ok:
-            skipped.append((rel, v.reason))
+            skipped.append((rel, health.degraded_reason(d) or v.reason))
             continue
         found.append((rel, d, v.manifest))
     sweep_rec = None
@@ -257,16 +261,61 @@ def sub_collection(col: Collection, g: Group) -> Collection:
 
 def pool_key(c: Cell) -> tuple:
     """The table cell a cell belongs to: its group key (every config value but the human, the planner
-    and the seed), planner, P_follow, P_error. Cells with equal keys differ only in the seed."""
+    and the seed), planner, P_follow, P_error. Only cells that differ in nothing but the seed may share
+    one (``table_cells`` checks it)."""
     return (c.group_key or group_key(c.manifest.get("config") or {}), c.planner, c.p_follow, c.p_error)
+
+
+def seedless_config(cfg: dict) -> dict:
+    """A cell's config, flat, without the seed and the keys that only say how a run executes: two cells
+    may be pooled only when these are equal."""
+    return {k: canon(v) for k, v in _flat(manifest.hashed_config(cfg or {})).items() if k != "seed"}
+
+
+# Columns of the episode table that must agree between the folders pooled into one table cell.
+POOL_SAME_COLUMNS = ("planner", "pattern", "dynamics", "p_follow", "p_error")
+
+
+@dataclass(frozen=True)
+class Part:
+    """One folder pooled into a table cell: its name, seed and episodes."""
+
+    name: str
+    seed: object
+    n: int
+
+
+def _pool_conflict(cells: list) -> str | None:
+    """Why the cells of one table cell may not be pooled (None when they differ only in the seed)."""
+    if any(not c.manifest.get("config") for c in cells):
+        bare = [c.name for c in cells if not c.manifest.get("config")]
+        return f"the manifest of {', '.join(bare)} records no config, so it cannot be told whether they differ " \
+               "in more than the seed"
+    first = seedless_config(cells[0].manifest["config"])
+    for c in cells[1:]:
+        other = seedless_config(c.manifest["config"])
+        diff = sorted(k for k in first.keys() | other.keys() if first.get(k) != other.get(k))
+        if diff:
+            return (f"{cells[0].name} and {c.name} differ in " + ", ".join(
+                f"{k} ({first.get(k, 'absent')} vs {other.get(k, 'absent')})" for k in diff[:5])
+                + (f" and {len(diff) - 5} more keys" if len(diff) > 5 else ""))
+    for col in POOL_SAME_COLUMNS:
+        vals = {tuple(sorted(map(str, c.episodes[col].unique()))) for c in cells if col in c.episodes}
+        if len(vals) > 1:
+            return f"their episode tables differ in {col!r} ({' vs '.join('/'.join(v) for v in sorted(vals))})"
+    seeds = [str(c.manifest.get("seed")) for c in cells]
+    if len(set(seeds)) < len(seeds):
+        return "two of them have the same seed (" + ", ".join(f"{c.name}: {s}" for c, s in zip(cells, seeds)) + ")"
+    return None
 
 
 def table_cells(col) -> tuple[dict, dict]:
     """{(planner, P_follow, P_error): episodes} of one group's constant humans (cells that differ only in
-    the seed pooled), and {key: folders} of the keys pooled from several folders.
+    the seed pooled), and {key: [Part]} of the keys pooled from several folders (each with its seed and N).
 
     ``col`` is a Collection or a Group of one group; cells of several groups are never pooled: a
-    collection of several groups is an error (report each of ``col.groups`` on its own)."""
+    collection of several groups is an error (report each of ``col.groups`` on its own), and so are two
+    cells of one table cell that differ in more than the seed."""
     pools: dict = {}
     for c in col.cells:
         if c.drift:
@@ -275,8 +324,14 @@ def table_cells(col) -> tuple[dict, dict]:
     if len({k[0] for k in pools}) > 1:
         raise ReportError("cells of several groups (configs that differ in more than the seed) cannot share a "
                           "table; report each group on its own")
+    for k, v in pools.items():
+        why = _pool_conflict(v) if len(v) > 1 else None
+        if why:
+            raise ReportError(f"{len(v)} cells fall in one table cell ({k[1]}, P_follow {k[2]:g}, P_error {k[3]:g}) "
+                              f"but may not be pooled: {why}. Only cells that differ in nothing but the seed are "
+                              "pooled; report the others from separate folders")
     return {k[1:]: pd.concat([c.episodes for c in v], ignore_index=True) for k, v in pools.items()}, {
-        k[1:]: [c.name for c in v] for k, v in pools.items() if len(v) > 1
+        k[1:]: [Part(c.name, c.manifest.get("seed"), len(c.episodes)) for c in v] for k, v in pools.items() if len(v) > 1
     }
 
 

@@ -1,5 +1,6 @@
 """The paper's five qualitative findings (SPEC §10), each reproduced, not reproduced or not testable
-from one group's table cells and tests, with the numbers; and ``findings.md``.
+from one group's table cells and tests, with the numbers; and ``findings.md``. A finding is not testable
+unless every cell it speaks of is present; its text then names the missing cells.
 
 May import: ``report.common``, ``report.match`` (the paper's values).
 """
@@ -24,6 +25,25 @@ FINDING_SHORT = (
     f"4. leader ({LEADER:g}): adaptive assigns more as P_error grows",
     f"5. follower ({FOLLOWER:g}): planners alike",
 )
+
+
+def _cell_text(key) -> str:
+    return f"{PLANNER_LABEL.get(key[0], key[0])} ({key[1]:g}, {key[2]:g})"
+
+
+def missing_cells(cells: dict, needed) -> list:
+    """The (planner, P_follow, P_error) of ``needed`` that ``cells`` lacks, in order."""
+    return [k for k in needed if k not in cells]
+
+
+def _not_testable(statement: str, missing: list, needed: list) -> tuple[None, str]:
+    """A finding whose cells are not all present: not testable, with the missing cells named
+    (planner (P_follow, P_error))."""
+    return None, (f"{statement}; {len(missing)} of {len(needed)} cells missing: "
+                  + ", ".join(_cell_text(k) for k in missing) + ".")
+
+
+GRID = [(p, pf, pe) for p in PLANNERS for pf in PF_LEVELS for pe in PE_LEVELS]  # findings 1 and 2 need it all
 
 
 def cell_mean(cells: dict, key, metric):
@@ -72,19 +92,33 @@ def _monotone(cells: dict, planners, rising: bool):
 
 
 def _errors_rise(cells, planners):
+    statement = (f"Human errors rise with P_error (mean errors at P_error {_levels_text(PE_LEVELS)}, every planner "
+                 "and P_follow)")
+    missing = missing_cells(cells, GRID)
+    if missing:
+        return _not_testable(statement, missing, GRID)
     ok, ours, paper = _monotone(cells, planners, rising=True)
-    return ok, (f"Human errors rise with P_error (mean errors at P_error {_levels_text(PE_LEVELS)}, every planner and "
-                f"P_follow). Ours: {ours}. Paper, adaptive: {paper}.")
+    return ok, f"{statement}. Ours: {ours}. Paper, adaptive: {paper}."
 
 
 def _errors_fall(cells, planners):
+    statement = (f"Human errors fall with P_follow (mean errors at P_follow {_levels_text(PF_LEVELS)}, every planner "
+                 "and P_error)")
+    missing = missing_cells(cells, GRID)
+    if missing:
+        return _not_testable(statement, missing, GRID)
     ok, ours, paper = _monotone(cells, planners, rising=False)
-    return ok, (f"Human errors fall with P_follow (mean errors at P_follow {_levels_text(PF_LEVELS)}). Ours: {ours}. "
-                f"Paper, adaptive: {paper}.")
+    return ok, f"{statement}. Ours: {ours}. Paper, adaptive: {paper}."
 
 
-def _leader_accurate(cmp_asg):
+def _leader_accurate(cmp_asg, cells=None):
     """3. A leading, accurate human: the non-adaptive planners assign more."""
+    needed = [(p, LEADER, ACCURATE) for p in PLANNERS]
+    missing = missing_cells(cells, needed) if cells is not None else []
+    if missing:
+        return _not_testable(f"With a leading, accurate human (P_follow {LEADER:g}, P_error {ACCURATE:g}) the "
+                             "non-adaptive planners assign more subtasks to the human than the adaptive one",
+                             missing, needed)
     parts, ok, testable = [], True, False
     for p in NONADAPTIVE:
         r = _row(cmp_asg, p, LEADER, ACCURATE)
@@ -106,9 +140,12 @@ def _leader_accurate(cmp_asg):
 
 def _leader_adaptive_rises(cells):
     """4. A leading human: the adaptive planner assigns more as P_error grows, and more than the others."""
+    needed = [(p, LEADER, pe) for p in PLANNERS for pe in PE_LEVELS]
+    missing = missing_cells(cells, needed)
+    if missing:
+        return _not_testable(f"With a leading human (P_follow {LEADER:g}) the adaptive planner assigns more as "
+                             "P_error grows", missing, needed)
     va = [cell_mean(cells, (ADAPTIVE, LEADER, pe), A) for pe in PE_LEVELS]
-    if None in va:
-        return None, "With a leading human, the adaptive planner assigns more as P_error grows: cells missing."
     rising = all(x < y for x, y in zip(va, va[1:]))
     parts, gap_ok = [], True
     for p in NONADAPTIVE:
@@ -129,8 +166,12 @@ def _leader_adaptive_rises(cells):
             + "; ".join(parts) + ".")
 
 
-def _follower_alike(cmp_err, cmp_asg):
+def _follower_alike(cmp_err, cmp_asg, cells=None):
     """5. A following human: no comparison differs both significantly and by more than a small effect."""
+    needed = [(p, FOLLOWER, pe) for p in PLANNERS for pe in PE_LEVELS]
+    missing = missing_cells(cells, needed) if cells is not None else []
+    if missing:
+        return _not_testable(f"With a following human (P_follow {FOLLOWER:g}) the planners are alike", missing, needed)
     parts, ok, testable = [], True, False
     for metric, cmp in ((A, cmp_asg), (E, cmp_err)):
         for p in NONADAPTIVE:
@@ -155,10 +196,14 @@ def _follower_alike(cmp_err, cmp_asg):
 
 
 def findings(cells: dict, cmp_err: pd.DataFrame, cmp_asg: pd.DataFrame) -> list[tuple[bool | None, str]]:
-    """The paper's qualitative findings (SPEC §10), each (reproduced?, text with the numbers)."""
+    """The paper's qualitative findings (SPEC §10), each (reproduced?, text with the numbers).
+
+    A finding is tested only when every cell it speaks of is present (1, 2: the 27 cells; 3: the three
+    planners at (0.3, 0.1); 4: the three planners at P_follow 0.3; 5: at P_follow 0.9); else it is not
+    testable (None), and its text names the missing cells."""
     planners = [p for p in PLANNERS if any(k[0] == p for k in cells)]
-    return [_errors_rise(cells, planners), _errors_fall(cells, planners), _leader_accurate(cmp_asg),
-            _leader_adaptive_rises(cells), _follower_alike(cmp_err, cmp_asg)]
+    return [_errors_rise(cells, planners), _errors_fall(cells, planners), _leader_accurate(cmp_asg, cells),
+            _leader_adaptive_rises(cells), _follower_alike(cmp_err, cmp_asg, cells)]
 
 
 def findings_markdown(fl: list, world: list[str], head: str, sentence: str, match: pd.DataFrame,

@@ -165,8 +165,11 @@ def table_markdown(cells: dict, pooled: dict, metric: str, title: str, n_note: s
             "P_follow", "P_error", "planner", "diff (paper)", "ANOVA F", "p", "Welch t", "p", "Hedges' g",
             "paired p", "Holm p", "ours", "paper"])))
     if pooled:
-        lines += ["", "Pooled cells (same config but for the seed, in several folders): "
-                  + "; ".join(f"{k[0]} pf={k[1]:g} pe={k[2]:g}: {', '.join(v)}" for k, v in pooled.items())]
+        lines += ["", "Pooled over seeds (folders whose configs differ in nothing but the seed; each part's seed "
+                  "and N):", ""]
+        lines += [f"- {PLANNER_LABEL.get(k[0], k[0])}, P_follow {k[1]:g}, P_error {k[2]:g}: N = "
+                  f"{sum(p.n for p in v)} = " + " + ".join(f"{p.n} (seed {p.seed}, `{p.name}`)" for p in v)
+                  for k, v in pooled.items()]
     return "\n".join(lines) + "\n", cmp
 
 

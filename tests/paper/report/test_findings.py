@@ -58,8 +58,21 @@ def test_each_finding_fails_on_its_own():
 def test_missing_cells_are_not_testable():
     cells = {k: v for k, v in _cells(_errors, lambda *_: 5.0).items() if k[0] == "adaptive" and k[1] == 0.9}
     ok = _verdicts(cells)
-    assert ok[2:] == [None, None, None]
-    assert ok[0] is True and ok[1] is None  # one P_follow: a trend in P_error only
-    text = findings(cells, comparisons(cells, "n_human_errors"),
-                             comparisons(cells, "n_assigned_to_human"))[3][1]
-    assert text.endswith("cells missing.")
+    assert ok == [None] * 5  # a trend seen in part of the grid is not the finding
+    fl = findings(cells, comparisons(cells, "n_human_errors"), comparisons(cells, "n_assigned_to_human"))
+    assert "; 24 of 27 cells missing: non-adaptive, α_e=0 (0.3, 0.1)," in fl[0][1]
+    assert fl[3][1].endswith("adaptive (0.3, 0.4), adaptive (0.3, 0.8).")
+    assert "6 of 9 cells missing" in fl[4][1] and "adaptive (0.9" not in fl[4][1].replace("non-adaptive", "")
+
+
+def test_one_missing_cell_makes_a_trend_not_testable():
+    """Dropping one cell of the 27 leaves findings 1 and 2 untested, whatever the other 26 say."""
+    def assigned(p, pf, pe):
+        return 10.0
+    full = _cells(_errors, assigned)
+    assert _verdicts(full)[:2] == [True, True]
+    part = {k: v for k, v in full.items() if k != ("nonadaptive_e035", 0.6, 0.4)}
+    ok = _verdicts(part)
+    assert ok[:2] == [None, None] and ok[2] is not None and ok[3] is not None and ok[4] is not None
+    text = findings(part, comparisons(part, "n_human_errors"), comparisons(part, "n_assigned_to_human"))[0][1]
+    assert "1 of 27 cells missing: non-adaptive, α_e=0.35 (0.6, 0.4)." in text
