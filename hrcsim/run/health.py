@@ -34,7 +34,7 @@ from hrcsim.errors import UserError
 from hrcsim.run import manifest
 from hrcsim.run.metrics import FINAL_STATUSES, STATUS_ROUND_CAP
 
-DEGRADED_FORMAT = manifest.FORMAT + "+degraded"  # the format of a degraded cell's manifest: verify refuses it
+DEGRADED_FORMAT = manifest.FORMAT + manifest.DEGRADED_SUFFIX  # the format of a degraded cell's manifest: verify refuses it
 SHARE_KEY = "solver.max_fallback_share"
 
 

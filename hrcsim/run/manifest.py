@@ -248,6 +248,9 @@ class Verdict:
         return self.ok
 
 
+DEGRADED_SUFFIX = "+degraded"  # a degraded run's manifest format: FORMAT + this (hrcsim.run.health)
+
+
 def load(cell_dir: Path) -> dict | None:
     p = Path(cell_dir) / NAME
     try:
@@ -265,6 +268,13 @@ def verify(cell_dir: Path, expected_hash: str | None = None, *, same_code: bool 
         return Verdict(False, "no manifest")
     m = load(cell_dir)
     if m is None:
+        try:
+            raw = json.loads(p.read_text())
+        except (OSError, ValueError):
+            raw = None
+        if isinstance(raw, dict) and raw.get("format") == FORMAT + DEGRADED_SUFFIX:
+            problems = (raw.get("health") or {}).get("problems") or ["see its manifest's health entry"]
+            return Verdict(False, f"the earlier run was degraded ({'; '.join(problems)})")
         return Verdict(False, "manifest unreadable")
     if expected_hash is not None and m.get("config_hash") != expected_hash:
         return Verdict(False, "config differs from the manifest's", m)

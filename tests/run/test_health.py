@@ -102,3 +102,17 @@ def test_wall_clock_limited_plans_are_counted_and_fail_the_run(tmp_path, capsys)
     assert (ep.n_wall_limited_plans > 0).all() and ep.n_wall_limited_plans.sum() == ep.n_decisions.sum()
     h = read_manifest(out)["health"]
     assert h["status"] == "degraded" and h["wall_limited_plans"] == int(ep.n_wall_limited_plans.sum())
+
+
+def test_a_degraded_cell_is_not_verified_and_says_why(tmp_path):
+    """Re-running over a degraded cell names the degradation, not an unreadable manifest."""
+    import json
+
+    from hrcsim.run import manifest
+
+    (tmp_path / manifest.NAME).write_text(json.dumps(
+        {"format": manifest.FORMAT + manifest.DEGRADED_SUFFIX, "health": {"problems": ["3 greedy fallback plans"]}}))
+    v = manifest.verify(tmp_path, "abc")
+    assert not v.ok and "degraded" in v.reason and "3 greedy fallback plans" in v.reason
+    (tmp_path / manifest.NAME).write_text("{not json")
+    assert manifest.verify(tmp_path, "abc").reason == "manifest unreadable"
