@@ -14,6 +14,7 @@ import copy
 import math
 import os
 import re
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -39,24 +40,32 @@ INT32_MAX = 2**31 - 1  # counts and sizes become int32 arrays on the device
 UINT32_MAX = 2**32 - 1  # JAX PRNG seeds and episode streams are 32-bit (x64 off): wider values collide
 
 
-class Check:
-    """What one key allows. Subclasses say ``why`` a value is refused, or ``None`` when it is allowed."""
+class Check(ABC):
+    """What one key allows: the refused parts of a value, what is allowed, and values it refuses."""
 
+    @abstractmethod
     def problems(self, v, root=None, key: str = "") -> list[tuple[str, Any, str]]:
         """``(key, value, phrase)`` for each refused part of ``v``; ``root``: the whole config."""
+
+    @abstractmethod
+    def describe(self) -> str:
+        """What is allowed, as a noun phrase ("a probability in [0, 1]")."""
+
+    @abstractmethod
+    def bad(self) -> tuple:
+        """Values this check refuses: the tests feed them to the CLI, the docs need none."""
+
+
+class Leaf(Check):
+    """A check of one value as a whole: ``why`` it is refused, or ``None`` when it is allowed."""
+
+    def problems(self, v, root=None, key: str = "") -> list[tuple[str, Any, str]]:
         why = self.why(v, root)
         return [] if why is None else [(key, v, why)]
 
+    @abstractmethod
     def why(self, v, root=None) -> Optional[str]:
-        raise NotImplementedError
-
-    def describe(self) -> str:
-        """What is allowed, as a noun phrase ("a probability in [0, 1]")."""
-        raise NotImplementedError
-
-    def bad(self) -> tuple:
-        """Values this check refuses: the tests feed them to the CLI, the docs need none."""
-        raise NotImplementedError
+        """The phrase that refuses ``v``, or ``None``."""
 
 
 def _is_number(v) -> bool:
@@ -68,7 +77,7 @@ def _fmt(x) -> str:
 
 
 @dataclass(frozen=True)
-class Num(Check):
+class Num(Leaf):
     """A finite real number, optionally bounded; ``lo_open``/``hi_open`` exclude a bound."""
 
     lo: Optional[float] = None
@@ -112,7 +121,7 @@ FINITE = Num()
 
 
 @dataclass(frozen=True)
-class Int(Check):
+class Int(Leaf):
     """An integer in [lo, hi] (never a bool); ``hi`` defaults to what an int32 holds."""
 
     lo: int = 0
@@ -131,7 +140,7 @@ class Int(Check):
 
 
 @dataclass(frozen=True)
-class OneOf(Check):
+class OneOf(Leaf):
     """One of a fixed set of names."""
 
     choices: tuple
@@ -147,7 +156,7 @@ class OneOf(Check):
 
 
 @dataclass(frozen=True)
-class Bool(Check):
+class Bool(Leaf):
     """true or false."""
 
     def why(self, v, root=None):
@@ -164,7 +173,7 @@ BOOL = Bool()
 
 
 @dataclass(frozen=True)
-class Text(Check):
+class Text(Leaf):
     """A string; ``rule`` says what a rule across keys (``hrcsim.validate``) also asks of it."""
 
     rule: str = ""
@@ -181,7 +190,7 @@ class Text(Check):
 
 
 @dataclass(frozen=True)
-class Matches(Check):
+class Matches(Leaf):
     """A string that matches a regular expression, described in words."""
 
     pattern: str
@@ -199,7 +208,7 @@ class Matches(Check):
 
 
 @dataclass(frozen=True)
-class PathTo(Check):
+class PathTo(Leaf):
     """A path to a file or a folder (``kind``); ``""`` where ``empty`` says what it means instead."""
 
     kind: str = "file"  # file | folder
@@ -309,7 +318,7 @@ class MapOf(Check):
 
 
 @dataclass(frozen=True)
-class KeyOf(Check):
+class KeyOf(Leaf):
     """The name of an entry of each mapping at these dotted paths of the config."""
 
     paths: tuple
