@@ -6,19 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from hrcsim.app import output
-from hrcsim.app.configs import prepare
-from hrcsim.app.run import cell_dir, folder_label
+from hrcsim.app.run import claimed
 
 
 def run_render(cfg) -> None:
     """Render into the folder, checked, locked and guarded first (``hrcsim.app.output``)."""
-    from hrcsim.run import manifest
-
-    obj = prepare(cfg)
-    output.raise_if_refused()
-    out = cell_dir(obj)
-    cfg_dict = manifest.config_dict(cfg)
-    with output.claim(out, folder_label(obj, out), "render", cfg_dict, overwrite=obj.overwrite) as claim:
+    with claimed(cfg, "render") as (obj, out, cfg_dict, claim):
         note = claim.note()  # another config's pictures replaced (overwrite=true), or an unfinished run's files
         if note:
             print(f"hrcsim render: {note}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
@@ -86,12 +87,20 @@ def run_cell(cfg) -> None:
 
     The folder is checked, locked and guarded first (``hrcsim.app.output``): not writable, in use
     by another command, or holding another config's cell (without ``overwrite=true``) is refused."""
+    with claimed(cfg, "run") as (obj, out, cfg_dict, claim):
+        _run_cell(obj, cfg_dict, out, claim)
+
+
+@contextmanager
+def claimed(cfg, command: str):
+    """``(obj, folder, config dict, claim)`` of a command that writes one folder: the config checked,
+    then the folder checked, locked and guarded (``hrcsim.app.output``) while the block runs."""
     obj = prepare(cfg)
     output.raise_if_refused()
     out = cell_dir(obj)
     cfg_dict = manifest.config_dict(cfg)
-    with output.claim(out, folder_label(obj, out), "run", cfg_dict, overwrite=obj.overwrite) as claim:
-        _run_cell(obj, cfg_dict, out, claim)
+    with output.claim(out, folder_label(obj, out), command, cfg_dict, overwrite=obj.overwrite) as claim:
+        yield obj, out, cfg_dict, claim
 
 
 def _run_cell(obj, cfg_dict, out: Path, claim) -> None:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from hrcsim.app import output
-from hrcsim.app.configs import compose_planner, prepare
-from hrcsim.app.run import cell_dir, folder_label, out_dir, simulate_to, timing_line, written
+from hrcsim.app.configs import compose_planner
+from hrcsim.app.run import claimed, out_dir, simulate_to, timing_line, written
 from hrcsim.paper import cells as paper_cells
 from hrcsim.run import health
 
@@ -17,13 +17,7 @@ TABLES = (
 
 def run_study(cfg) -> None:
     """The study into its folder, checked, locked and guarded first (``hrcsim.app.output``)."""
-    from hrcsim.run import manifest
-
-    obj = prepare(cfg)
-    output.raise_if_refused()
-    out = cell_dir(obj)
-    cfg_dict = manifest.config_dict(cfg)
-    with output.claim(out, folder_label(obj, out), "study", cfg_dict, overwrite=obj.overwrite) as claim:
+    with claimed(cfg, "study") as (obj, out, cfg_dict, claim):
         _run_study(obj, cfg_dict, out, claim)
 
 
