@@ -91,23 +91,18 @@ def _monotone(cells: dict, planners, rising: bool):
     return (ok if testable else None), (" | ".join(rows) if rows else "cells missing"), paper
 
 
-def _errors_rise(cells, planners):
-    statement = (f"Human errors rise with P_error (mean errors at P_error {_levels_text(PE_LEVELS)}, every planner "
-                 "and P_follow)")
+def _errors_trend(cells, planners, rising: bool):
+    """1 (rising: errors rise with P_error) and 2 (errors fall with P_follow), every planner and other level."""
+    if rising:
+        statement = (f"Human errors rise with P_error (mean errors at P_error {_levels_text(PE_LEVELS)}, every "
+                     "planner and P_follow)")
+    else:
+        statement = (f"Human errors fall with P_follow (mean errors at P_follow {_levels_text(PF_LEVELS)}, every "
+                     "planner and P_error)")
     missing = missing_cells(cells, GRID)
     if missing:
         return _not_testable(statement, missing, GRID)
-    ok, ours, paper = _monotone(cells, planners, rising=True)
-    return ok, f"{statement}. Ours: {ours}. Paper, adaptive: {paper}."
-
-
-def _errors_fall(cells, planners):
-    statement = (f"Human errors fall with P_follow (mean errors at P_follow {_levels_text(PF_LEVELS)}, every planner "
-                 "and P_error)")
-    missing = missing_cells(cells, GRID)
-    if missing:
-        return _not_testable(statement, missing, GRID)
-    ok, ours, paper = _monotone(cells, planners, rising=False)
+    ok, ours, paper = _monotone(cells, planners, rising=rising)
     return ok, f"{statement}. Ours: {ours}. Paper, adaptive: {paper}."
 
 
@@ -202,7 +197,8 @@ def findings(cells: dict, cmp_err: pd.DataFrame, cmp_asg: pd.DataFrame) -> list[
     planners at (0.3, 0.1); 4: the three planners at P_follow 0.3; 5: at P_follow 0.9); else it is not
     testable (None), and its text names the missing cells."""
     planners = [p for p in PLANNERS if any(k[0] == p for k in cells)]
-    return [_errors_rise(cells, planners), _errors_fall(cells, planners), _leader_accurate(cmp_asg, cells),
+    return [_errors_trend(cells, planners, True), _errors_trend(cells, planners, False),
+            _leader_accurate(cmp_asg, cells),
             _leader_adaptive_rises(cells), _follower_alike(cmp_err, cmp_asg, cells)]
 
 
