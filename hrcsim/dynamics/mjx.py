@@ -97,6 +97,39 @@ class MjxState(NamedTuple):
     n_steps: jax.Array  # physics steps taken
 
 
+class Trace(NamedTuple):
+    """Per-step record of a few episodes' agents (``MjxDynamics.round_loop_traced``); leading axis: episode.
+
+    Record ``i < n`` of an episode is its state after its ``i``-th physics
+    operation of this stretch: a control period of ``mjx.step`` or a jump to
+    a dwell's end (nothing moves during a jump).
+    """
+
+    t: jax.Array  # (B, N) sim time (s)
+    qpos: jax.Array  # (B, N, 4) human xy, robot xy (the MJX qpos)
+    h_ph: jax.Array  # (B, N) human phase (HP_*)
+    r_ph: jax.Array  # (B, N) robot phase (RP_*)
+    n: jax.Array  # (B,) records filled
+
+    @staticmethod
+    def empty(batch: int, capacity: int, nq: int = 4) -> "Trace":
+        """No records yet, room for ``capacity`` per episode."""
+        return Trace(t=jnp.zeros((batch, capacity), jnp.float32), qpos=jnp.zeros((batch, capacity, nq), jnp.float32),
+                     h_ph=jnp.zeros((batch, capacity), jnp.int32), r_ph=jnp.zeros((batch, capacity), jnp.int32),
+                     n=jnp.zeros((batch,), jnp.int32))
+
+    def record(self, mask, t, phys: MjxState) -> "Trace":
+        """Append (t, qpos, phases) for the episodes in ``mask`` (B,) (the others keep their records)."""
+        rows = jnp.arange(self.n.shape[0])
+        i = jnp.minimum(self.n, self.t.shape[1] - 1)
+
+        def put(buf, x):
+            return buf.at[rows, i].set(jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, buf[rows, i]))
+
+        return Trace(t=put(self.t, t), qpos=put(self.qpos, phys.qpos), h_ph=put(self.h_ph, phys.h_ph),
+                     r_ph=put(self.r_ph, phys.r_ph), n=self.n + mask.astype(jnp.int32))
+
+
 class MjxDynamics(base.Dynamics):
     name = "mjx"
 
@@ -311,6 +344,24 @@ class MjxDynamics(base.Dynamics):
         sequence of operations of an episode, and so its result, does not
         depend on the burst length or the batch.
         """
+        return self._round_loop(steps, ep, s, None)
+
+    def round_loop_traced(self, steps, ep, s, trace: "Trace"):
+        """``round_loop`` that also records every physics operation's time and positions into ``trace``.
+
+        For the few episodes a picture is made of (``hrcsim render``), not for
+        a batch run: the same operations in the same order (so the same
+        episode), plus one record per physics operation of each episode. It
+        returns ``(state, trace)`` early, with episodes still running, when
+        ``trace`` has fewer than ``steps_per_iteration`` free records; the
+        caller empties the trace (``Trace.empty``) and calls again, which goes
+        on where it stopped (the operations do not depend on where a loop
+        iteration ends).
+        """
+        return self._round_loop(steps, ep, s, trace)
+
+    def _round_loop(self, steps, ep, s, trace):
+        """``round_loop``; with a ``trace`` (a static choice: the batch path never builds one) also recording."""
         kind = jax.vmap(self._kind)
         burst = self.steps_per_iteration
         physics = jax.vmap(lambda ep, s: self._physics(ep, s, steps.timeout_s))
@@ -326,21 +377,46 @@ class MjxDynamics(base.Dynamics):
                 return jax.lax.cond(m.any(), lambda s: base.select_episodes(m, fn(ep, s), s), lambda s: s, s)
             return run
 
-        def burst_cond(c):
-            j, s = c
+        if trace is None:
+            def burst_cond(c):
+                j, s = c
+                return (j < burst) & needs(s, DO_PHYSICS).any()
+
+            def burst_body(c):
+                j, s = c
+                m = needs(s, DO_PHYSICS)
+                return j + 1, base.select_episodes(m, physics(ep, s), s)
+
+            def body(s):
+                _, s = jax.lax.while_loop(burst_cond, burst_body, (jnp.int32(0), s))
+                s = masked(decide, DO_DECIDE)(s)
+                return masked(event, DO_EVENT)(s)
+
+            return jax.lax.while_loop(lambda s: active(s).any(), body, s)
+
+        room_left = trace.t.shape[1] - burst
+
+        def burst_cond_t(c):
+            j, s, _ = c
             return (j < burst) & needs(s, DO_PHYSICS).any()
 
-        def burst_body(c):
-            j, s = c
+        def burst_body_t(c):
+            j, s, tr = c
             m = needs(s, DO_PHYSICS)
-            return j + 1, base.select_episodes(m, physics(ep, s), s)
+            s = base.select_episodes(m, physics(ep, s), s)
+            return j + 1, s, tr.record(m, s.t, s.phys)
 
-        def body(s):
-            _, s = jax.lax.while_loop(burst_cond, burst_body, (jnp.int32(0), s))
+        def body_t(c):
+            s, tr = c
+            _, s, tr = jax.lax.while_loop(burst_cond_t, burst_body_t, (jnp.int32(0), s, tr))
             s = masked(decide, DO_DECIDE)(s)
-            return masked(event, DO_EVENT)(s)
+            return masked(event, DO_EVENT)(s), tr
 
-        return jax.lax.while_loop(lambda s: active(s).any(), body, s)
+        def cond_t(c):
+            s, tr = c
+            return active(s).any() & (tr.n.max() <= room_left)
+
+        return jax.lax.while_loop(cond_t, body_t, (s, trace))
 
     # ------------------------------------------------------- one episode
     def _kind(self, s) -> jax.Array:
