@@ -54,16 +54,34 @@ def _render(obj, out: Path) -> list[Path]:
     if not pictures:
         return files
     scen = scenario.build(obj.scenario, obj.robot, float(obj.planner.assumed_human_speed))
+    trace = _mjx_trace(obj, cell, k, r.actions) if obj.dynamics.name == "mjx" else None
     pics = render.render_episode(
         r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
         robot_speed=getattr(obj.dynamics, "robot_speed_mps", None),
         red_light_zone_m=getattr(obj.dynamics, "red_light_zone_m", None),
+        trace=trace,
     )
     period = pics.times[1] - pics.times[0] if len(pics.times) > 1 else 0.0
     print(f"  rendered {len(pics.times)} frames every {period:.2f} s of sim time up to {pics.times[-1]:.1f} s "
-          f"(MuJoCo renderer, MUJOCO_GL={pics.backend or 'default'})")
+          f"(MuJoCo renderer, MUJOCO_GL={pics.backend or 'default'}); agents drawn from: {pics.source}")
     if pics.frames:
         print(f"  wrote {out / 'frames'}/frame_0000.png .. {pics.frames[-1].name}")
-    if pics.gif:
-        print(f"  wrote {pics.gif}")
-    return files + [Path(f) for f in pics.frames] + ([Path(pics.gif)] if pics.gif else [])
+    anims = [Path(p) for p in (pics.gif, pics.mp4) if p]
+    for p in anims:
+        print(f"  wrote {p}")
+    return files + [Path(f) for f in pics.frames] + anims
+
+
+def _mjx_trace(obj, cell, k: int, actions):
+    """The episode's MJX positions, recorded by a traced rollout that must give the batch run's action log."""
+    import pandas as pd
+
+    from hrcsim.pictures import trace as trace_lib
+
+    tr = trace_lib.trace_episode(obj, cell, k)
+    try:
+        pd.testing.assert_frame_equal(tr.actions.reset_index(drop=True), actions.reset_index(drop=True))
+    except AssertionError as exc:
+        raise RuntimeError(f"the traced rollout of episode {k} is not the simulated episode: {exc}") from None
+    print(f"  recorded the MJX positions of episode {k}: {len(tr.t)} steps to {tr.t[-1]:.1f} s")
+    return tr

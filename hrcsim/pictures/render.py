@@ -1,16 +1,22 @@
 """Pictures of one episode: the room seen from above, rendered by MuJoCo.
 
-The pictures are a replay of an episode's action log (``RunResult.actions``)
-through the room scene (``hrcsim/assets/room.xml``): for every logged
-physical action the agent is driven in C MuJoCo (``mj_step``) along its room
-path with the trip controller of ``dynamics.mjx_trip`` (out to its table,
-a dwell, back to the shared area), and every ``frame_period_s`` of sim time
-the scene is rendered offscreen by ``mujoco.Renderer``. Blocks on the spots,
-the block each agent carries and the red light follow the log; Pillow draws
-the caption. The motion is a re-simulation, not the batch simulation's own
-trajectory: timings agree with the log to about a second (the start and end
-of every action are the logged ones), positions in between are the room
-model's.
+Every ``frame_period_s`` of sim time the room scene (``hrcsim/assets/room.xml``)
+is posed and rendered offscreen by ``mujoco.Renderer``; Pillow draws the
+caption; the frames are written as PNGs, an animated GIF and an H.264 MP4
+(imageio with imageio-ffmpeg's own ffmpeg). Where the agents stand in a
+frame (``Playback``):
+
+- ``dynamics=mjx``: the MJX positions of the simulated episode, recorded per
+  control period by a traced rollout of that episode (``pictures.trace``)
+  and interpolated linearly between records for the frame's time;
+- ``dynamics=event`` (no positions are simulated): a replay of the action log
+  through the room, each agent driven in C MuJoCo (``mj_step``) along its
+  room path by the trip controller of ``dynamics.mjx_trip``; its timings
+  agree with the log to about a second, positions in between are this
+  replay's.
+
+Blocks on the spots, the block each agent carries and the red light follow
+the log in both cases (the engine's spot states change at logged times).
 
 A frame holds the whole room (left; human side on top, robot side below the
 yellow tape), a close-up of the shared area (right, same orientation) and a
@@ -58,7 +64,7 @@ TILE_WHITE = 0.5  # tile colour = TILE_WHITE * white + (1 - TILE_WHITE) * patter
 ROOM_VIEW = (-2.7, 6.2, -7.35, 9.35)
 SA_VIEW = (-1.2, 1.45, -1.3, 1.3)
 SA_VIEW_WIDTH = 0.75  # close-up width as a fraction of the room view's height
-CAPTION_LINES = 10  # room for this many caption lines under the close-up
+CAPTION_LINES = 11  # room for this many caption lines under the close-up
 STEP_HOLD_S = 1e-6  # tolerance on logged times
 
 
@@ -410,17 +416,29 @@ def red_light_intervals(acts: list[_Act]) -> list[tuple[float, float]]:
 
 
 class Playback:
-    """The episode's logged actions as agent motion in C MuJoCo and the state of the shared area.
+    """One episode's agent motion and the state of the shared area, frame by frame.
+
+    The shared area (blocks on the spots, who carries what, the red light)
+    always follows the logged ``actions``. The motion comes from one of two sources:
+
+    - ``trace`` (an ``MjxTrace``, ``dynamics=mjx``): the MJX positions the
+      batch simulation stepped, recorded per control period and interpolated
+      between records for a frame's time; an agent turns back (and picks up
+      the block it then carries) when its recorded phase does;
+    - no trace (``dynamics=event``, which steps no positions): a replay of
+      the log in C MuJoCo with the trip controller of ``dynamics.mjx_trip``
+      (``_schedule``: half of the human's handling time at its table, the
+      rest at the shared area).
 
     ``human_table`` / ``robot_table`` map a color name to a place of the room
     (``scenario.human_table`` / ``robot_table``); ``target`` is the pattern's
     color index per spot; ``human_speed`` the episode's walking speed (m/s);
-    ``d_handle_m`` the scenario's handling distance (half of its time is
-    spent at the table, the rest at the shared area).
+    ``d_handle_m`` the scenario's handling distance.
     """
 
     def __init__(self, room, actions, target, human_table: dict, robot_table: dict, human_speed: float,
-                 d_handle_m: float, robot_speed: float | None = None, red_light_zone_m: float | None = None):
+                 d_handle_m: float, robot_speed: float | None = None, red_light_zone_m: float | None = None,
+                 trace=None):
         import jax
         import jax.numpy as jnp
         import mujoco
@@ -454,6 +472,11 @@ class Playback:
         self.human_table = {colors.index(c): t for c, t in human_table.items()}
         self.robot_table = {colors.index(c): t for c, t in robot_table.items()}
         self.d_handle = float(d_handle_m)
+        self.trace = trace
+        self.source = "MJX positions (dynamics=mjx)" if trace is not None else "log replay (dynamics=event)"
+        if trace is not None:
+            self.moves = [[], []]
+            return
 
         # One jitted control of both agents per step: mjx_trip's controller on host arrays.
         def control(qpos, ctrl, wps, ns, tails, ks, caps):
@@ -560,6 +583,11 @@ class Playback:
 
     def _back_move_t(self, a: _Act) -> float | None:
         """When the agent of action ``a`` turns back toward the shared area."""
+        if self.trace is not None:
+            from hrcsim.dynamics import mjx as mjx_dyn
+
+            back = mjx_dyn.HP_BACK if a.agent == 0 else mjx_dyn.RP_BACK
+            return self.trace.first_phase(a.agent, back, a.t_start - STEP_HOLD_S, a.t_end + STEP_HOLD_S)
         for mv in self.moves[a.agent]:
             if not mv.outbound and a.t_start - STEP_HOLD_S <= mv.t <= a.t_end + STEP_HOLD_S:
                 return mv.t
@@ -570,7 +598,11 @@ class Playback:
         """From t = 0, step the room to each of ``times`` (ascending, seconds); yield (t, qpos, light_on).
 
         ``light_on``: t lies in a logged red-light interval (``red_light_intervals``).
+        With a trace, qpos is the recorded MJX state at t (``MjxTrace.qpos_at``).
         """
+        if self.trace is not None:
+            yield from self._run_trace(times)
+            return
         import mujoco
 
         m, d = self.model, self.data
@@ -613,6 +645,17 @@ class Playback:
             t_now = step * self.dt
             light = any(s - STEP_HOLD_S <= t_now < e for s, e in lit)
             yield t_now, d.qpos.copy(), light
+
+    def _run_trace(self, times: np.ndarray):
+        lit = red_light_intervals(self.acts)
+        adr = self.room.qpos_adr
+        every = np.arange(0.0, (times[-1] if len(times) else 0.0) + STEP_HOLD_S, TRAIL_EVERY_S)
+        self.history_t = list(every)
+        self.history_xy = [self.trace.qpos_at(t)[adr] for t in every]
+        for t in times:
+            t = float(t)
+            light = any(s - STEP_HOLD_S <= t < e for s, e in lit)
+            yield t, self.trace.qpos_at(t), light
 
     def trail(self, t: float, span_s: float = TRAIL_S) -> np.ndarray:
         """(n, 2, 2) positions recorded by ``run`` in the last ``span_s`` seconds up to ``t``."""
@@ -720,6 +763,7 @@ def _caption(replay: Playback, t: float, t_end: float, qpos, blocks, carried, do
     n_err = sum(1 for a in done if a.agent == AGENT_HUMAN and a.wrong and a.t_end <= t + STEP_HOLD_S)
     lines.append(f"so far: human errors {n_err}, R2 {n_r2}, H2 {n_h2}")
     lines.append("close-up: pale tile = the pattern's colour, X = wrong block")
+    lines.append(f"agents drawn from: {replay.source}")
     return lines
 
 
@@ -730,11 +774,53 @@ class Pictures:
     times: np.ndarray
     states: list  # Frame per picture (what it shows)
     backend: str
+    mp4: Path | None = None
+    source: str = ""  # where the agents' positions come from (``Playback.source``)
+
+
+MP4_CODEC = "libx264"  # H.264 in yuv420p: plays in browsers and slide software
+MP4_BLOCK = 2  # yuv420p needs even sides: frames are padded (never scaled) to a multiple of this
+
+
+def even_size(width: int, height: int) -> tuple[int, int]:
+    """(width, height) of a frame as it is stored in ``room.mp4``: padded up to multiples of ``MP4_BLOCK``."""
+    return -(-width // MP4_BLOCK) * MP4_BLOCK, -(-height // MP4_BLOCK) * MP4_BLOCK
+
+
+class Mp4Writer:
+    """Frames appended one by one to an H.264 MP4 through imageio's ffmpeg plugin (imageio-ffmpeg's own ffmpeg)."""
+
+    def __init__(self, path: Path, fps: float):
+        import warnings
+
+        import imageio.v2 as iio
+
+        self.path = Path(path)
+        with warnings.catch_warnings():
+            # JAX warns at any fork; the ffmpeg child execs at once and shares no JAX state.
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+            self._w = iio.get_writer(self.path, format="FFMPEG", mode="I", fps=float(fps), codec=MP4_CODEC,
+                                     pixelformat="yuv420p", macro_block_size=MP4_BLOCK)
+
+    def append(self, img) -> None:
+        a = np.asarray(img.convert("RGB"))
+        w, h = even_size(a.shape[1], a.shape[0])
+        if (w, h) != (a.shape[1], a.shape[0]):
+            a = np.pad(a, ((0, h - a.shape[0]), (0, w - a.shape[1]), (0, 0)), mode="edge")
+        self._w.append_data(a)
+
+    def close(self) -> None:
+        self._w.close()
 
 
 def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out: Path, backend: str = "",
-                   robot_speed: float | None = None, red_light_zone_m: float | None = None) -> Pictures:
-    """Replay one episode's ``actions`` through the room and write ``frames/*.png`` and ``room.gif``."""
+                   robot_speed: float | None = None, red_light_zone_m: float | None = None,
+                   trace=None) -> Pictures:
+    """Draw one episode into ``frames/*.png``, ``room.gif`` and ``room.mp4`` (``render.frames`` / ``render.gif``).
+
+    ``trace``: the episode's recorded MJX positions (``trace.MjxTrace``, ``dynamics=mjx``); without
+    one the motion is the log replayed through the room (``Playback``).
+    """
     from PIL import Image
 
     from hrcsim.dynamics import room as room_lib
@@ -742,7 +828,7 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
     out = Path(out)
     room = room_lib.load()
     replay = Playback(room, actions, target, dict(scenario_cfg.human_table), dict(scenario_cfg.robot_table),
-                    human_speed, scenario_cfg.d_handle_m, robot_speed, red_light_zone_m)
+                      human_speed, scenario_cfg.d_handle_m, robot_speed, red_light_zone_m, trace=trace)
     t_last = max([a.t_end for a in replay.acts], default=0.0)
     t_end = t_last if rcfg.t_end_s is None else min(float(rcfg.t_end_s), t_last)
     times = frame_times(t_end, float(rcfg.frame_period_s), int(rcfg.max_frames), replay.dt)
@@ -752,24 +838,33 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
         for old in frame_dir.glob("frame_*.png"):
             old.unlink()
     paths, images, states = [], [], []
-    with RoomRenderer(room, target, int(rcfg.height)) as ren:
-        for i, (t, qpos, light) in enumerate(replay.run(times)):
-            blocks, carried, doing = replay.state_at(t)
-            lines = _caption(replay, t, t_last, qpos, blocks, carried, doing, light)
-            f = Frame(t, qpos, blocks, carried, light, lines, replay.trail(t))
-            img = ren.render(f)
-            states.append(f)
-            if rcfg.frames:
-                p = frame_dir / f"frame_{i:04d}.png"
-                img.save(p)
-                paths.append(p)
-            if rcfg.gif:
-                # Palette images (what the GIF stores anyway) hold a third of the memory of RGB.
-                images.append(img.convert("P", palette=Image.Palette.ADAPTIVE))
+    mp4 = None
+    if rcfg.gif:
+        out.mkdir(parents=True, exist_ok=True)
+        mp4 = Mp4Writer(out / "room.mp4", float(rcfg.fps))
+    try:
+        with RoomRenderer(room, target, int(rcfg.height)) as ren:
+            for i, (t, qpos, light) in enumerate(replay.run(times)):
+                blocks, carried, doing = replay.state_at(t)
+                lines = _caption(replay, t, t_last, qpos, blocks, carried, doing, light)
+                f = Frame(t, qpos, blocks, carried, light, lines, replay.trail(t))
+                img = ren.render(f)
+                states.append(f)
+                if rcfg.frames:
+                    p = frame_dir / f"frame_{i:04d}.png"
+                    img.save(p)
+                    paths.append(p)
+                if rcfg.gif:
+                    mp4.append(img)
+                    # Palette images (what the GIF stores anyway) hold a third of the memory of RGB.
+                    images.append(img.convert("P", palette=Image.Palette.ADAPTIVE))
+    finally:
+        if mp4 is not None:
+            mp4.close()
     gif = None
     if rcfg.gif and images:
         gif = out / "room.gif"
-        out.mkdir(parents=True, exist_ok=True)
         images[0].save(gif, save_all=True, append_images=images[1:], duration=int(round(1000 / rcfg.fps)),
                        loop=0, optimize=True)
-    return Pictures(paths, gif, times, states, backend or os.environ.get("MUJOCO_GL", ""))
+    return Pictures(paths, gif, times, states, backend or os.environ.get("MUJOCO_GL", ""),
+                    mp4=mp4.path if mp4 is not None else None, source=replay.source)

@@ -54,8 +54,11 @@ class MjxTrace:
         return float(self.t[hit[0]]) if len(hit) else None
 
 
-def trace_episode(cfg, cell, index: int) -> MjxTrace:
-    """Run episode ``index`` of ``cell`` under ``cfg`` (``dynamics=mjx``) with the per-step trace on."""
+def trace_episode(cfg, cell, index: int, chunk: int = TRACE_CHUNK) -> MjxTrace:
+    """Run episode ``index`` of ``cell`` under ``cfg`` (``dynamics=mjx``) with the per-step trace on.
+
+    ``chunk``: records per call of the traced round loop (memory only: the records do not depend on it).
+    """
     import jax
     import jax.numpy as jnp
 
@@ -73,7 +76,9 @@ def trace_episode(cfg, cell, index: int) -> MjxTrace:
     ep = ep._replace(dyn=jnp.asarray(dyn.episode_data(np.asarray(ep.human.speed)), jnp.float32))
     advance = jax.jit(lambda ep, s, tr: dyn.round_loop_traced(eng.steps, ep, s, tr))
     running = jax.jit(lambda s: jax.vmap(state_lib.running)(s).any())
-    empty = mjx_dyn.Trace.empty(1, TRACE_CHUNK, int(dyn.home_qpos.shape[0]))
+    if chunk <= dyn.steps_per_iteration:
+        raise ValueError(f"chunk={chunk}: must exceed dynamics.steps_per_iteration={dyn.steps_per_iteration}")
+    empty = mjx_dyn.Trace.empty(1, int(chunk), int(dyn.home_qpos.shape[0]))
 
     state = eng.init(ep)
     first = jax.device_get(state)
