@@ -791,23 +791,23 @@ class Mp4Writer:
     """Frames appended one by one to an H.264 MP4 through imageio's ffmpeg plugin (imageio-ffmpeg's own ffmpeg)."""
 
     def __init__(self, path: Path, fps: float):
-        import warnings
-
         import imageio.v2 as iio
 
         self.path = Path(path)
-        with warnings.catch_warnings():
-            # JAX warns at any fork; the ffmpeg child execs at once and shares no JAX state.
-            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
-            self._w = iio.get_writer(self.path, format="FFMPEG", mode="I", fps=float(fps), codec=MP4_CODEC,
-                                     pixelformat="yuv420p", macro_block_size=MP4_BLOCK)
+        self._w = iio.get_writer(self.path, format="FFMPEG", mode="I", fps=float(fps), codec=MP4_CODEC,
+                                 pixelformat="yuv420p", macro_block_size=MP4_BLOCK)
 
     def append(self, img) -> None:
+        import warnings
+
         a = np.asarray(img.convert("RGB"))
         w, h = even_size(a.shape[1], a.shape[0])
         if (w, h) != (a.shape[1], a.shape[0]):
             a = np.pad(a, ((0, h - a.shape[0]), (0, w - a.shape[1]), (0, 0)), mode="edge")
-        self._w.append_data(a)
+        with warnings.catch_warnings():
+            # The first frame starts ffmpeg; JAX warns at any fork, but the child execs at once.
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+            self._w.append_data(a)
 
     def close(self) -> None:
         self._w.close()

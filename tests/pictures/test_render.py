@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
+from picture_checks import decode_mp4, gl  # noqa: F401 - gl is a fixture
 from hrcsim import config
 from hrcsim.pictures import render
 from hrcsim.model import scenario, task
@@ -30,20 +31,6 @@ HEIGHT_CHECK = 400  # frames checked pixel by pixel in-process (a block is 10 px
 def hrcsim(*args, env=None):
     return subprocess.run([sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True, timeout=600,
                           env=env)
-
-
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        backend = render.select_gl_backend()
-        import mujoco
-
-        ctx = mujoco.GLContext(8, 8)
-        ctx.make_current()
-        ctx.free()
-    except (render.RenderError, Exception) as exc:  # noqa: BLE001 - any GL failure means: cannot test here
-        pytest.skip(f"no offscreen GL backend for MuJoCo can be created here: {exc}")
-    return backend
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +92,11 @@ def test_cli_writes_every_file(episode):
         assert g.n_frames >= 2
     with Image.open(frames[0]) as f0:
         assert f0.size[1] >= HEIGHT
+        size = f0.size
+    assert "agents drawn from: log replay (dynamics=event)" in p.stdout
+    n, mp4_size = decode_mp4(out / "room.mp4")
+    assert n == len(frames)
+    assert mp4_size == render.even_size(*size)
 
 
 def test_a_frame_is_not_constant(episode):
