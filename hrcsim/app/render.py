@@ -25,6 +25,13 @@ def _render(obj, out: Path) -> list[Path]:
     pictures = obj.render.frames or obj.render.gif
     from hrcsim.pictures import render
 
+    world = str(obj.scenario.name)
+    if pictures and obj.dynamics.name == "mjx" and world != "kitting":
+        # The MJX positions are in that world's scene; the pictures draw the kitting room.
+        raise render.RenderError(
+            f"scenario={world} with dynamics=mjx: the room pictures draw the kitting room only, and this "
+            f"episode's MJX positions are in the {world} scene; allowed: scenario=kitting, or "
+            "render.frames=false render.gif=false (charts only)")
     backend = render.select_gl_backend() if pictures else ""  # before mujoco is imported: GL is fixed then
     import numpy as np
 

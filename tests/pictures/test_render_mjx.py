@@ -11,6 +11,9 @@ the offscreen GL backend (skipped, with the reason, where none works).
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -209,3 +212,29 @@ def test_frames_and_mp4_of_the_mjx_episode(gl, cfg, batch_run, traced, stepped, 
     n, mp4_size = decode_mp4(pics.mp4)
     assert n == len(pics.times)
     assert mp4_size == render.even_size(*size)
+
+
+def _hrcsim(*args):
+    return subprocess.run([sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_cli_draws_a_mjx_episode_from_its_trace(gl, tmp_path):
+    p = _hrcsim("render", *OVERRIDES, "episode_index=0", f"out={tmp_path}", "render.t_end_s=20",
+                "render.frame_period_s=4", f"render.height={HEIGHT}", "render.fps=5")
+    assert p.returncode == 0, p.stderr
+    assert "recorded the MJX positions of episode 0" in p.stdout
+    assert "agents drawn from: MJX positions (dynamics=mjx)" in p.stdout
+    frames = sorted((tmp_path / "frames").glob("frame_*.png"))
+    assert len(frames) == 6
+    with Image.open(frames[0]) as f0:
+        size = f0.size
+    assert decode_mp4(tmp_path / "room.mp4") == (6, render.even_size(*size))
+
+
+def test_mjx_pictures_of_another_world_are_refused(tmp_path):
+    p = _hrcsim("render", "scenario=sim2022", "dynamics=mjx", f"out={tmp_path}")
+    assert p.returncode == 2
+    msg = p.stdout + p.stderr
+    assert "scenario=sim2022 with dynamics=mjx" in msg and "Traceback" not in msg
+    assert not (tmp_path / "gantt.png").exists()
