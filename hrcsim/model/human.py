@@ -24,7 +24,10 @@ class HumanParams(NamedTuple):
     drift_at: jax.Array  # fraction of spots placed correctly when the drift happens; > 1 = never
     p_follow_after: jax.Array
     p_error_after: jax.Array
-    p_assign: jax.Array  # chance that an own move is an assignment; NaN = g(p_follow)
+    # Chance that an own move is an assignment; NaN = g(p_follow). Shape () or (3,): [the first move
+    # of the episode, later while the robot has no human-assigned subtask waiting, while it has one]
+    # (the study human, docs/study.md).
+    p_assign: jax.Array
 
 
 class HumanConstants(NamedTuple):
@@ -55,6 +58,18 @@ def assign_probability(poly, p_follow):
     return jnp.clip(a * p_follow**2 + b * p_follow + c, 0.0, 1.0)
 
 
+def own_assign_probability(poly, p_follow, p_assign, first, robot_queued):
+    """Chance that an own move is an assignment to the robot.
+
+    ``p_assign``: a scalar (one rate) or [rate of the episode's first move,
+    later while the robot's queue of human-assigned subtasks is empty, while
+    it is not]; NaN: g(p_follow).
+    """
+    pa = jnp.broadcast_to(jnp.asarray(p_assign, jnp.float32), (3,))
+    rate = jnp.where(first, pa[0], jnp.where(robot_queued, pa[2], pa[1]))
+    return jnp.where(jnp.isnan(rate), assign_probability(poly, p_follow), rate)
+
+
 def _weighted_pick(key, mask, weights):
     """Index drawn with probability proportional to weights over mask (-1 if empty)."""
     w = jnp.where(mask, weights, 0.0)
@@ -81,7 +96,8 @@ def decide(
     ``available`` marks spots that are empty, not being worked on and whose
     predecessor holds a block; ``misplaced_free`` marks wrong blocks nobody is
     removing. ``p_assign`` (NaN: g(p_follow)) is the chance that an own move
-    is an assignment to the robot. Order of the draws: follow, reject, self-correct, assign, pick,
+    is an assignment to the robot, one rate or two (``own_assign_probability``:
+    the robot waits for a subtask the human assigned, or not). Order of the draws: follow, reject, self-correct, assign, pick,
     error color.
     """
     k_follow, k_reject, k_self, k_assign, k_pick, k_err, k_wrong = jax.random.split(key, 7)
@@ -109,7 +125,10 @@ def decide(
     )
     own_move = leader & ~reject & ~self_correct & has_own
     forced_self = (n_own == 1) & ~has_assigned
-    p_own_assign = jnp.where(jnp.isnan(p_assign), assign_probability(consts.assign_poly, p_follow), p_assign)
+    robot_queued = (available & ((spot_state == task.ASSIGNED_ROBOT_CORRECT)
+                                 | (spot_state == task.ASSIGNED_ROBOT_WRONG))).any()
+    first = (spot_state == task.INITIAL).all()  # nothing assigned or placed yet: the episode's first move
+    p_own_assign = own_assign_probability(consts.assign_poly, p_follow, p_assign, first, robot_queued)
     wants_assign = ~forced_self & (jax.random.uniform(k_assign) < p_own_assign)
     # A human out of stock for every own candidate can still assign it to the robot.
     do_assign = own_move & (wants_assign | ~own_doable.any())
@@ -186,7 +205,7 @@ def decide_sim2022(
 
     follow = has_rh & (jax.random.uniform(k_follow) < p_follow)
     own = ~follow & (a_ok.any() | (e & a_casc.any()))
-    g = jnp.where(jnp.isnan(p_assign), assign_probability(consts.assign_poly, p_follow), p_assign)
+    g = own_assign_probability(consts.assign_poly, p_follow, jnp.asarray(p_assign).reshape(-1)[0], False, False)
     may_assign = (n_ok > 1) | has_rh
     do_assign = own & may_assign & (jax.random.uniform(k_assign) < g)
     doable = pool & in_stock

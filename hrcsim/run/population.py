@@ -34,6 +34,8 @@ class Cell:
     p_follow_after: float | None = None
     p_error_after: float | None = None
     p_assign: float | None = None  # None: g(p_follow)
+    p_assign_first: float | None = None  # the episode's first move; None: p_assign
+    p_assign_queued: float | None = None  # while the robot has a human-assigned subtask waiting; None: p_assign
 
 
 def cell_from_config(human_cfg, planner_cfg) -> Cell:
@@ -75,6 +77,12 @@ def individuals(cells: list[Cell]) -> EpisodeTable:
     return EpisodeTable(cell=np.arange(len(cells)), index=np.arange(len(cells)), cells=tuple(cells))
 
 
+def _rate_or_p_assign(cs, field: str) -> jax.Array:
+    """Each cell's assignment rate ``field`` (its p_assign where unset; NaN: g(p_follow))."""
+    v = [getattr(c, field) if getattr(c, field) is not None else c.p_assign for c in cs]
+    return jnp.asarray(np.array([np.nan if x is None else x for x in v], np.float32))
+
+
 def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodeParams:
     """Batched episode parameters for the given rows of the table."""
     cs = [table.cells[c] for c in table.cell[rows]]
@@ -91,7 +99,8 @@ def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodePa
         drift_at=col("drift_at", NEVER),
         p_follow_after=jnp.where(jnp.isnan(col("p_follow_after", np.nan)), p_follow, col("p_follow_after", np.nan)),
         p_error_after=jnp.where(jnp.isnan(col("p_error_after", np.nan)), p_error, col("p_error_after", np.nan)),
-        p_assign=col("p_assign", np.nan),
+        p_assign=jnp.stack([_rate_or_p_assign(cs, "p_assign_first"), col("p_assign", np.nan),
+                            _rate_or_p_assign(cs, "p_assign_queued")], axis=-1),
     )
     base = jax.random.PRNGKey(seed)
     keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(table.index[rows], jnp.uint32))

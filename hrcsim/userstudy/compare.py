@@ -14,6 +14,7 @@ import dataclasses
 
 import numpy as np
 import pandas as pd
+from scipy import stats as scipy_stats
 
 from hrcsim import stats, tables
 from hrcsim.userstudy import oep as oep_mod
@@ -26,7 +27,10 @@ COMPARED = {
     "n_assigned_to_robot": "human_assigned",
     "n_human_errors": "human_errors",
     "oep": "oep",
+    "makespan": "makespan",
 }
+KS_TESTED = ("n_assigned_to_human", "n_assigned_to_robot")  # the counts also compared by a two-sample KS test
+KS_ALPHA = 0.05
 
 
 def study_dir(cfg) -> str:
@@ -34,25 +38,33 @@ def study_dir(cfg) -> str:
 
 
 def cells_for(fit: dict, pattern: str, n: int, seed: int, planner_cfg) -> list[population.Cell]:
-    """n synthetic humans for one pattern, from the fitted sessions."""
-    h = study_population.sample_humans(fit, pattern, n, seed)
+    """n synthetic humans for one pattern: the pattern's fitted sessions in turn (episode i: session i mod S).
+
+    Each real session's fitted human (``study_population.session_humans``) is
+    simulated n / S times, so the simulated sample weighs every session
+    alike, as the real sample does. ``seed`` is unused (kept for the caller's
+    signature); the episodes' own PRNG streams come from the run's seed.
+    """
+    del seed
     sessions = fit["patterns"][pattern]["sessions"]
-    assign = np.asarray(sessions["assign_rate"], float)[h["session"]]
-    fallback = fit["patterns"][pattern]["assign_rate_mean"]
-    assign = np.where(np.isfinite(assign), assign, fallback)
-    return [
-        population.Cell(
-            p_follow=float(h["p_follow"][i]),
-            p_error=float(h["p_error"][i]),
+    n_s = fit["patterns"][pattern]["n_sessions"]
+    col = {p: np.asarray(sessions[p], float) for p in study_population.STUDY_PARAMS}
+    cells = []
+    for i in range(n):
+        j = i % n_s
+        cells.append(population.Cell(
+            p_follow=float(np.clip(col["p_follow"][j], 0.0, 1.0)),
+            p_error=float(np.clip(col["p_error"][j], 0.0, 1.0)),
             planner=str(planner_cfg.name),
             adaptive=bool(planner_cfg.adaptive),
             fixed_p_f=float(planner_cfg.fixed_p_f),
             fixed_p_e=float(planner_cfg.fixed_p_e),
-            speed=float(h["speed"][i]),
-            p_assign=float(assign[i]),
-        )
-        for i in range(n)
-    ]
+            speed=float(max(col["speed"][j], study_population.SPEED_FLOOR)),
+            p_assign_first=float(col["p_assign_first"][j]),
+            p_assign=float(col["p_assign_empty"][j]),
+            p_assign_queued=float(col["p_assign_queued"][j]),
+        ))
+    return cells
 
 
 def episode_oep(episodes: pd.DataFrame, traj: pd.DataFrame, prior_p_f: float) -> np.ndarray:
@@ -70,10 +82,15 @@ def episode_oep(episodes: pd.DataFrame, traj: pd.DataFrame, prior_p_f: float) ->
     return out
 
 
-def run(cfg, planner_cfg, progress=None):
-    """Simulate every pattern of ``population.patterns``; (episodes, trajectories, comparison)."""
+def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
+    """Simulate every pattern of ``population.patterns``; (episodes, trajectories, comparison).
+
+    ``fit_ids`` / ``check_ids``: participant ids the humans are fitted on and
+    the real sessions compared with (default: every dev session, both); a
+    held-out fold fits on the others and checks on its own.
+    """
     frames = study_data.load_study(study_dir(cfg))
-    fit = study_population.fit_population(frames)
+    fit = study_population.fit_population(frames, ids=fit_ids)
     eps, trs = [], []
     offset = 0
     for k, pattern in enumerate(cfg.population.patterns):
@@ -91,38 +108,74 @@ def run(cfg, planner_cfg, progress=None):
     episodes = pd.concat(eps, ignore_index=True)
     traj = pd.concat(trs, ignore_index=True)
     episodes["oep"] = episode_oep(episodes, traj, float(cfg.estimator.prior_f))
-    return episodes, traj, compare(episodes, study_population.real_summary(frames))
+    rates = study_population.session_rates(frames)
+    if check_ids is not None:
+        rates = rates[rates["id"].isin(set(check_ids))]
+    return episodes, traj, compare(episodes, rates)
 
 
 def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:
-    """Per pattern and compared metric: mean, sd and median of the simulated episodes and of the real sessions."""
+    """Per pattern and compared metric: simulated and real mean, sd, median; the real mean's 95% t
+    interval and whether the simulated mean is inside it; a two-sample KS test (simulated vs real)
+    for the counts in KS_TESTED.
+
+    ``real``: one row per real session (``study_population.session_rates``).
+    """
     rows = []
     for pattern, g in episodes.groupby("pattern"):
-        r = real[real.pattern == pattern].iloc[0]
+        r = real[real["pattern"] == pattern]
         for sim_col, real_col in COMPARED.items():
             d = stats.describe(g[sim_col])
+            rd = stats.describe(r[real_col])
+            _, lo, hi, _ = stats.mean_ci(r[real_col])
+            inside = bool(lo <= d["mean"] <= hi) if np.isfinite(lo) else False
+            ks_p = np.nan
+            if sim_col in KS_TESTED:
+                ks_p = float(scipy_stats.ks_2samp(g[sim_col].dropna(), r[real_col].dropna()).pvalue)
             rows.append({
                 "pattern": pattern,
                 "metric": sim_col,
                 "sim_mean": d["mean"],
                 "sim_sd": d["sd"],
                 "sim_median": d["median"],
-                "real_mean": float(r[f"{real_col}_mean"]),
-                "real_sd": float(r[f"{real_col}_sd"]),
-                "real_median": float(r[f"{real_col}_median"]),
+                "real_mean": rd["mean"],
+                "real_sd": rd["sd"],
+                "real_median": rd["median"],
+                "real_ci_lo": lo,
+                "real_ci_hi": hi,
+                "inside_ci": inside,
+                "ks_p": ks_p,
+                "passes": inside and (not np.isfinite(ks_p) or ks_p > KS_ALPHA),
                 "n_sim": int(d["n"]),
-                "n_real": int(r["n_sessions"]),
+                "n_real": int(rd["n"]),
             })
     return pd.DataFrame(rows)
 
 
+def failures(cmp: pd.DataFrame) -> list[str]:
+    """'pattern metric (why)' for every compared statistic that fails its check."""
+    out = []
+    for r in cmp.itertuples():
+        why = []
+        if not r.inside_ci:
+            why.append(f"simulated mean {r.sim_mean:.2f} outside [{r.real_ci_lo:.2f}, {r.real_ci_hi:.2f}]")
+        if np.isfinite(r.ks_p) and r.ks_p <= KS_ALPHA:
+            why.append(f"KS p = {r.ks_p:.3f}")
+        if why:
+            out.append(f"{r.pattern} {r.metric} ({'; '.join(why)})")
+    return out
+
+
 def markdown(cmp: pd.DataFrame) -> str:
-    """The comparison as a Markdown table, simulated beside real."""
+    """The comparison as a Markdown table: simulated mean, real mean with its 95% CI, KS p, verdict."""
     return tables.markdown(pd.DataFrame({
         "pattern": list(cmp.pattern),
         "metric": list(cmp.metric),
         "simulated mean (sd)": [f"{m:.2f} ({s:.2f})" for m, s in zip(cmp.sim_mean, cmp.sim_sd)],
         "real mean (sd)": [f"{m:.2f} ({s:.2f})" for m, s in zip(cmp.real_mean, cmp.real_sd)],
-        "simulated median": [f"{m:.2f}" for m in cmp.sim_median],
-        "real median": [f"{m:.2f}" for m in cmp.real_median],
+        "real 95% CI": [f"[{lo:.2f}, {hi:.2f}]" for lo, hi in zip(cmp.real_ci_lo, cmp.real_ci_hi)],
+        "inside": ["yes" if x else "NO" for x in cmp.inside_ci],
+        "KS p": ["—" if not np.isfinite(p) else f"{p:.3f}" for p in cmp.ks_p],
+        "N sim / real": [f"{a} / {b}" for a, b in zip(cmp.n_sim, cmp.n_real)],
+        "check": ["pass" if x else "FAIL" for x in cmp.passes],
     }))

@@ -47,6 +47,10 @@ FOLLOW = "Assigned_to_Human"
 DECISIONS = OWN_PLACE + OWN_ASSIGN + (FOLLOW,)
 WRONG = ("Return", "Reject")
 WRONG_REMOVE = "Wrong_Return"
+CANCEL = "Cancel_Assign"
+# Pseudo-observations at the pattern's pooled rate added to each session's counts
+# (a Beta prior): a session with few own moves gets a rate near its pattern's.
+PRIOR_WEIGHT = 2.0
 
 
 def g_assign(p_follow) -> np.ndarray:
@@ -91,6 +95,28 @@ def _pending_to_human(robot: pd.DataFrame, human_t: np.ndarray, human_types: lis
     return count(plus) - count(minus_r) - count(minus_h)
 
 
+def _robot_queue(robot: pd.DataFrame, human_t: np.ndarray, human_types: list[str], at: np.ndarray) -> np.ndarray:
+    """Subtasks the human assigned to the robot that the robot has not started (or rejected) yet, at ``at``.
+
+    An assignment counts from its log time; a cancellation (``Cancel_Assign``)
+    removes it; the robot takes it off when it starts it (``Assigned_to_Robot``)
+    or rejects it (``Reject``).
+    """
+    types = np.array(human_types, dtype=object)
+    plus = human_t[np.isin(types, OWN_ASSIGN)]
+    cancel = human_t[types == CANCEL]
+    taken = robot.loc[robot["type"].isin(("Assigned_to_Robot", "Reject")), "t_action_start"].to_numpy()
+    count = lambda times: np.searchsorted(np.sort(times), at, side="left")  # noqa: E731 (events strictly before)
+    return np.maximum(count(plus) - count(cancel) - count(taken), 0)
+
+
+def _shrunk(k: int, n: int, prior: float) -> float:
+    """(k + PRIOR_WEIGHT * prior) / (n + PRIOR_WEIGHT): a session's rate pulled toward its pattern's."""
+    if not np.isfinite(prior):
+        return k / n if n else float("nan")
+    return (k + PRIOR_WEIGHT * prior) / (n + PRIOR_WEIGHT)
+
+
 def session_rates(frames: StudyFrames) -> pd.DataFrame:
     """One row per session: counts and the empirical rates described in the module doc."""
     hum = dict(tuple(frames.human_actions.groupby(["id", "task"], sort=False)))
@@ -109,6 +135,13 @@ def session_rates(frames: StudyFrames) -> pd.DataFrame:
         speed, n_trips = session_speed(t, dist)
         decide = decision_times(t, types, dist, speed, task.t_experiment_start)
         pending = _pending_to_human(r, t, types, decide)
+        queue = _robot_queue(r, t, types, decide)
+        is_own = np.array([k in OWN_PLACE + OWN_ASSIGN for k in types], dtype=bool)
+        is_asg = np.array([k in OWN_ASSIGN for k in types], dtype=bool)
+        first = np.zeros(len(types), dtype=bool)
+        if is_own.any():
+            first[np.flatnonzero(is_own)[0]] = True  # the episode's first own move
+        own_empty, own_queued = is_own & ~first & (queue == 0), is_own & ~first & (queue > 0)
         is_dec = np.array([k in DECISIONS for k in types], dtype=bool)
         is_follow = np.array([k == FOLLOW for k in types], dtype=bool)
         with_pending = is_dec & ((pending > 0) | is_follow)
@@ -131,6 +164,16 @@ def session_rates(frames: StudyFrames) -> pd.DataFrame:
             "follow_fraction": is_follow.sum() / r_assigned if r_assigned else np.nan,
             "p_follow": is_follow.sum() / with_pending.sum() if with_pending.any() else np.nan,
             "assign_rate": n_assign / own if own else np.nan,
+            "own_first": int(first.sum()),
+            "assign_first": int((is_asg & first).sum()),
+            "own_empty": int(own_empty.sum()),
+            "assign_empty": int((is_asg & own_empty).sum()),
+            "own_queued": int(own_queued.sum()),
+            "assign_queued": int((is_asg & own_queued).sum()),
+            "with_pending": int(with_pending.sum()),
+            "n_wrong": n_wrong,
+            "own_moves": own,
+            "makespan": float(task.collaboration_time),
             "human_errors": n_wrong + n_remove,
             "p_error": n_wrong / own if own else np.nan,
             "remove_rate": n_remove / own if own else np.nan,
@@ -144,32 +187,69 @@ def session_rates(frames: StudyFrames) -> pd.DataFrame:
 
 
 PARAMS = ("p_follow", "p_error", "speed")
+# The study human's parameters per session (docs/study.md, "The study human").
+STUDY_PARAMS = ("p_follow", "p_assign_first", "p_assign_empty", "p_assign_queued", "p_error", "speed")
+# parameter -> (successes, trials) columns of session_rates
+COUNTS = {
+    "p_follow": ("human_followed", "with_pending"),
+    "p_assign_first": ("assign_first", "own_first"),
+    "p_assign_empty": ("assign_empty", "own_empty"),
+    "p_assign_queued": ("assign_queued", "own_queued"),
+    "p_error": ("human_errors", "own_moves"),  # removing a correct block counts as an error too
+}
 
 
-def fit_population(study_frames: StudyFrames) -> dict:
-    """Per pattern: the sessions' (p_follow, p_error, speed), their spread, and a check of g."""
+def session_humans(rates: pd.DataFrame) -> pd.DataFrame:
+    """Each session's study-human parameters from its counts (``session_rates`` rows).
+
+    A rate is the session's successes over trials, pulled toward the pooled
+    rate of its pattern's sessions in ``rates`` by PRIOR_WEIGHT
+    pseudo-observations (a Beta prior); the speed is the session's, or its
+    pattern's mean where the session has too few timed trips. Only the rows
+    given are used: pass the training sessions for a held-out check.
+    """
+    out = rates[["id", "task", "pattern"]].copy()
+    for name, (k_col, n_col) in COUNTS.items():
+        vals = np.full(len(rates), np.nan)
+        for pat, sub in rates.groupby("pattern"):
+            n_tot = sub[n_col].sum()
+            pooled = sub[k_col].sum() / n_tot if n_tot else float("nan")
+            idx = np.flatnonzero((rates["pattern"] == pat).to_numpy())
+            vals[idx] = [_shrunk(int(k), int(n), pooled) for k, n in zip(sub[k_col], sub[n_col])]
+        out[name] = vals
+    out["speed"] = rates["speed"].fillna(rates.groupby("pattern")["speed"].transform("mean"))
+    return out.reset_index(drop=True)
+
+
+def fit_population(study_frames: StudyFrames, ids=None) -> dict:
+    """Per pattern: the sessions' fitted humans (``session_humans``), their spread, and a check of g.
+
+    ``ids``: participant ids to fit on (default: every session); a k-fold
+    check fits on the other folds' participants only.
+    """
     rates = session_rates(study_frames)
+    if ids is not None:
+        rates = rates[rates["id"].isin(set(ids))].reset_index(drop=True)
+    humans = session_humans(rates)
     fit: dict = {"patterns": {}, "constants": {
         "d_handle_m": D_HANDLE_M, "speed_quantile": SPEED_QUANTILE, "jitter_fraction": JITTER_FRACTION,
-        "assign_poly": list(ASSIGN_POLY),
+        "assign_poly": list(ASSIGN_POLY), "prior_weight": PRIOR_WEIGHT,
     }}
     for pat in PATTERNS:
-        sub = rates[rates["pattern"] == pat]
+        sub = humans[humans["pattern"] == pat]
         if sub.empty:
             continue
-        sessions = sub[["id", "task", *PARAMS, "follow_fraction", "assign_rate"]].copy()
-        # A session without a pending assignment (or without timed trips)
-        # gets its pattern's mean for that parameter.
-        means = {p: float(sub[p].mean()) for p in PARAMS}
-        for p in PARAMS:
-            sessions[p] = sessions[p].fillna(means[p])
+        r = rates[rates["pattern"] == pat]
+        sessions = sub[["id", "task", *STUDY_PARAMS]].copy()
+        sessions["assign_rate"] = r["assign_rate"].to_numpy()
+        sessions["follow_fraction"] = r["follow_fraction"].to_numpy()
         fit["patterns"][pat] = {
             "n_sessions": int(len(sub)),
             "sessions": sessions.to_dict(orient="list"),
-            "mean": means,
-            "sd": {p: float(sub[p].std(ddof=1)) for p in PARAMS},
-            "follow_fraction_mean": float(sub["follow_fraction"].mean()),
-            "assign_rate_mean": float(sub["assign_rate"].mean()),
+            "mean": {p: float(sub[p].mean()) for p in STUDY_PARAMS},
+            "sd": {p: float(sub[p].std(ddof=1)) for p in STUDY_PARAMS},
+            "follow_fraction_mean": float(r["follow_fraction"].mean()),
+            "assign_rate_mean": float(r["assign_rate"].mean()),
         }
     ok = rates[["p_follow", "assign_rate"]].dropna()
     resid = ok["assign_rate"] - g_assign(ok["p_follow"])
@@ -209,7 +289,7 @@ def sample_humans(fit: dict, pattern: str, n: int, seed: int) -> dict:
     return out
 
 
-SUMMARY_COLUMNS = ("robot_assigned", "human_assigned", "human_errors", "oep")
+SUMMARY_COLUMNS = ("robot_assigned", "human_assigned", "human_errors", "oep", "makespan")
 
 
 def real_summary(study_frames: StudyFrames) -> pd.DataFrame:
