@@ -158,6 +158,10 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
     episodes, traj, cmp = compare.run(obj, obj.planner, progress=None if obj.quiet else progress)
     table = compare.markdown(cmp)
     print(table)
+    failed = compare.failures(cmp)
+    verdict = ("  failing: " + "; ".join(failed)) if failed else "  every compared statistic passes"
+    print(f"  check: simulated mean inside the real 95% CI; KS p > {compare.KS_ALPHA} for "
+          f"{', '.join(compare.KS_TESTED)}\n{verdict}")
     h = health.assess(obj, episodes)
     for line in h.lines():
         print("  " + line)
@@ -168,7 +172,7 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
         results.write_parquet(cmp, out / "study_comparison.parquet"),
     ]
     (out / "study_comparison.md").write_text(
-        "# Simulated study population vs the real dev sessions\n\n" + table + "\n"
+        "# Simulated study population vs the real dev sessions\n\n" + table + "\n\n" + verdict.strip() + "\n"
     )
     for p in paths:
         print(f"  wrote {p}")

@@ -109,6 +109,28 @@ def test_fitted_assignment_rate_replaces_g():
     assert abs((ch.act == task.H_ASSIGN).mean() - 0.45) < 0.015
 
 
+def test_study_human_assigns_at_the_rate_of_its_state():
+    """p_assign = [first move, robot queue empty, robot queue not empty] (docs/study.md)."""
+    rates = jnp.array([0.9, 0.5, 0.2])
+    avail = first_spots(0, 5, 10, 15)
+    start = jnp.full(task.N_SPOTS, task.INITIAL)
+    first = sample(consts(), 0.5, 0.0, start, avail, p_assign=rates)
+    assert abs((first.act == task.H_ASSIGN).mean() - 0.9) < 0.015
+    # Something placed, nothing waiting for the robot: the empty-queue rate.
+    placed = start.at[4].set(task.PLACED_CORRECT)
+    empty = sample(consts(), 0.5, 0.0, placed, avail, p_assign=rates)
+    assert abs((empty.act == task.H_ASSIGN).mean() - 0.5) < 0.015
+    # A spot the human assigned waits for the robot: the queued rate, over the remaining own moves.
+    queued = start.at[15].set(task.ASSIGNED_ROBOT_CORRECT)
+    q = sample(consts(), 0.5, 0.0, queued, avail, p_assign=rates)
+    assert abs((q.act == task.H_ASSIGN).mean() - 0.2) < 0.015
+    assert not (q.spot[q.act == task.H_ASSIGN] == 15).any()
+    # One rate for every state is the same as a scalar.
+    same = sample(consts(), 0.5, 0.0, queued, avail, p_assign=jnp.array([0.2, 0.2, 0.2]))
+    scalar = sample(consts(), 0.5, 0.0, queued, avail, p_assign=0.2)
+    np.testing.assert_array_equal(same.act, scalar.act)
+
+
 # ---------------------------------------------------------------------------
 # The 2022 reference human (SPEC §11.3)
 

@@ -8,7 +8,7 @@ import sys
 import pandas as pd
 import pytest
 
-from hrcsim.userstudy import data as study_data
+from hrcsim.userstudy import compare, data as study_data
 
 DEV = study_data.default_study_dir() / "dev"
 pytestmark = pytest.mark.skipif(not DEV.is_dir(), reason="study data not beside the repository")
@@ -24,7 +24,11 @@ def test_run_population_study_writes_the_comparison(tmp_path):
     assert p.returncode == 0, p.stderr
     cmp = pd.read_parquet(out / "study_comparison.parquet")
     assert set(cmp.pattern) == {"B", "C", "D"}
-    assert set(cmp.metric) == {"n_assigned_to_human", "n_assigned_to_robot", "n_human_errors", "oep"}
+    assert set(cmp.metric) == {"n_assigned_to_human", "n_assigned_to_robot", "n_human_errors", "oep", "makespan"}
+    # The check columns: the real mean's 95% CI holds the real mean; KS only for the two counts.
+    assert (cmp.real_ci_lo <= cmp.real_mean).all() and (cmp.real_mean <= cmp.real_ci_hi).all()
+    assert cmp.ks_p.notna().sum() == 6 and set(cmp[cmp.ks_p.notna()].metric) == set(compare.KS_TESTED)
+    assert (cmp.passes == (cmp.inside_ci & ~(cmp.ks_p <= compare.KS_ALPHA))).all()
     # The real side comes from the logs: robot assignments per pattern (reference means).
     real = cmp[cmp.metric == "n_assigned_to_human"].set_index("pattern").real_mean
     assert real["B"] == pytest.approx(6.478, abs=1e-3) and real["C"] == pytest.approx(5.348, abs=1e-3)
@@ -32,4 +36,39 @@ def test_run_population_study_writes_the_comparison(tmp_path):
     assert len(ep) == 12 and set(ep.pattern) == {"B", "C", "D"}
     assert ep.speed.nunique() > 1 and ep.p_assign.notna().all()
     assert (ep.status == "done").all()
-    assert "simulated mean" in (out / "study_comparison.md").read_text()
+    md = (out / "study_comparison.md").read_text()
+    assert "simulated mean" in md and "real 95% CI" in md and "KS p" in md
+    assert ("failing:" in p.stdout) == (not cmp.passes.all())
+
+
+def test_failures_name_the_statistic_and_the_reason():
+    cmp = pd.DataFrame([
+        dict(pattern="B", metric="n_assigned_to_robot", sim_mean=2.0, real_ci_lo=3.7, real_ci_hi=5.9,
+             inside_ci=False, ks_p=0.001),
+        dict(pattern="B", metric="oep", sim_mean=0.3, real_ci_lo=0.28, real_ci_hi=0.37, inside_ci=True,
+             ks_p=float("nan")),
+    ])
+    out = compare.failures(cmp)
+    assert len(out) == 1 and out[0].startswith("B n_assigned_to_robot") and "KS p = 0.001" in out[0]
+
+
+@pytest.mark.slow
+def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
+    """A 3-fold split of the dev participants: humans fitted on two folds, compared with the third."""
+    import numpy as np
+
+    from hrcsim.app import configs
+
+    frames = study_data.load_study(DEV)
+    ids = np.array(sorted(set(frames.tasks["id"])))
+    folds = np.arange(len(ids)) % 3
+    obj = configs.prepare(configs.compose(["population=study", "planner=adaptive", "dynamics=event", "n_humans=6",
+                                           "solver.processes=1", f"population.data={DEV}"]))
+    for k in range(3):
+        train, test = ids[folds != k], ids[folds == k]
+        _, _, cmp = compare.run(obj, obj.planner, fit_ids=train, check_ids=test)
+        n_test = frames.tasks[frames.tasks["id"].isin(test)].groupby("pattern").size()
+        for pat, g in cmp.groupby("pattern"):
+            assert (g.n_real == n_test[pat]).all()
+            assert (g.n_sim == 6).all()
+        assert cmp.inside_ci.dtype == bool and cmp.ks_p.notna().sum() == 6

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hrcsim.userstudy.data import default_study_dir, load_study
-from hrcsim.userstudy.fit import fit_population, g_assign, real_summary, sample_humans, session_rates
+from hrcsim.userstudy.fit import fit_population, g_assign, real_summary, sample_humans, session_humans, session_rates
 
 STUDY = default_study_dir()
 DEV = STUDY / "dev"
@@ -69,3 +69,45 @@ def test_sampling_is_seeded_and_bounded(dev):
 def test_g_is_the_spec_polynomial():
     assert g_assign(0.0) == pytest.approx(0.9982)
     assert g_assign(1.0) == pytest.approx(0.3636 - 1.356 + 0.9982)
+
+
+@needs_dev
+def test_own_moves_split_into_first_empty_and_queued(dev):
+    rates = session_rates(dev)
+    assert (rates["own_first"] <= 1).all()
+    np.testing.assert_array_equal(rates["own_first"] + rates["own_empty"] + rates["own_queued"], rates["own_moves"])
+    for k, n in (("assign_first", "own_first"), ("assign_empty", "own_empty"), ("assign_queued", "own_queued")):
+        assert (rates[k] <= rates[n]).all()
+    # The queue is reconstructed from the logs: most first moves are assignments (docs/study.md).
+    assert rates["assign_first"].sum() / rates["own_first"].sum() > 0.8
+
+
+@needs_dev
+def test_session_humans_are_shrunk_toward_their_pattern(dev):
+    rates = session_rates(dev)
+    humans = session_humans(rates)
+    for p in ("p_follow", "p_assign_first", "p_assign_empty", "p_assign_queued", "p_error"):
+        assert humans[p].between(0, 1).all(), p
+    # A session with no trials gets its pattern's pooled rate; one with trials lies between its own and it.
+    r = rates.copy()
+    r.loc[0, ["assign_queued", "own_queued"]] = 0
+    h = session_humans(r)
+    sub = r[r.pattern == r.pattern[0]]
+    pooled = sub["assign_queued"].sum() / sub["own_queued"].sum()
+    assert h.loc[0, "p_assign_queued"] == pytest.approx(pooled)
+    i = int(np.flatnonzero((r["own_queued"] > 0).to_numpy())[0])
+    own = r.loc[i, "assign_queued"] / r.loc[i, "own_queued"]
+    pooled_i = r[r.pattern == r.pattern[i]]
+    pooled_i = pooled_i["assign_queued"].sum() / pooled_i["own_queued"].sum()
+    assert min(own, pooled_i) - 1e-12 <= h.loc[i, "p_assign_queued"] <= max(own, pooled_i) + 1e-12
+
+
+@needs_dev
+def test_fit_on_some_participants_uses_only_theirs(dev):
+    ids = sorted(set(dev.tasks["id"]))
+    train = ids[::3]
+    fit = fit_population(dev, ids=train)
+    seen = {i for p in fit["patterns"].values() for i in p["sessions"]["id"]}
+    assert seen and seen <= set(train)
+    full = fit_population(dev)
+    assert sum(p["n_sessions"] for p in full["patterns"].values()) == 69
