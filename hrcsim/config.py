@@ -654,6 +654,10 @@ class PopulationConfig:
                       "the study folder for kind=study")
     patterns: list = param(["B", "C", "D"], ListOf(Text("a pattern of scenario.patterns_file", ("Z",)), 1),
                            "kind=study: the patterns simulated, N humans each")
+    assign_logit_shift: float = param(0.0, FINITE, "kind=study: added to the logit of every fitted assignment "
+                                      "rate (calibrated by simulation, docs/study.md); 0: the rates as measured")
+    follow_logit_shift: float = param(0.0, FINITE, "kind=study: added to the logit of every fitted p_follow "
+                                      "(calibrated by simulation, docs/study.md); 0: as measured")
 
 
 @dataclass

@@ -90,7 +90,9 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     held-out fold fits on the others and checks on its own.
     """
     frames = study_data.load_study(study_dir(cfg))
-    fit = study_population.fit_population(frames, ids=fit_ids)
+    pop = cfg.population
+    fit = study_population.fit_population(frames, ids=fit_ids, assign_shift=float(pop.assign_logit_shift),
+                                          follow_shift=float(pop.follow_logit_shift))
     eps, trs = [], []
     offset = 0
     for k, pattern in enumerate(cfg.population.patterns):

@@ -199,7 +199,20 @@ COUNTS = {
 }
 
 
-def session_humans(rates: pd.DataFrame) -> pd.DataFrame:
+def shift_logit(p, shift: float) -> np.ndarray:
+    """p moved by ``shift`` on the logit scale (0 and 1 stay put; shift 0: p unchanged)."""
+    p = np.asarray(p, dtype=float)
+    if shift == 0:
+        return p
+    with np.errstate(divide="ignore"):
+        z = np.log(p) - np.log1p(-p) + shift
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+ASSIGN_RATES = ("p_assign_first", "p_assign_empty", "p_assign_queued")
+
+
+def session_humans(rates: pd.DataFrame, assign_shift: float = 0.0, follow_shift: float = 0.0) -> pd.DataFrame:
     """Each session's study-human parameters from its counts (``session_rates`` rows).
 
     A rate is the session's successes over trials, pulled toward the pooled
@@ -207,6 +220,8 @@ def session_humans(rates: pd.DataFrame) -> pd.DataFrame:
     pseudo-observations (a Beta prior); the speed is the session's, or its
     pattern's mean where the session has too few timed trips. Only the rows
     given are used: pass the training sessions for a held-out check.
+    ``assign_shift`` / ``follow_shift`` move the assignment rates / p_follow
+    on the logit scale: the calibration of docs/study.md.
     """
     out = rates[["id", "task", "pattern"]].copy()
     for name, (k_col, n_col) in COUNTS.items():
@@ -218,10 +233,13 @@ def session_humans(rates: pd.DataFrame) -> pd.DataFrame:
             vals[idx] = [_shrunk(int(k), int(n), pooled) for k, n in zip(sub[k_col], sub[n_col])]
         out[name] = vals
     out["speed"] = rates["speed"].fillna(rates.groupby("pattern")["speed"].transform("mean"))
+    for name in ASSIGN_RATES:
+        out[name] = shift_logit(out[name], assign_shift)
+    out["p_follow"] = shift_logit(out["p_follow"], follow_shift)
     return out.reset_index(drop=True)
 
 
-def fit_population(study_frames: StudyFrames, ids=None) -> dict:
+def fit_population(study_frames: StudyFrames, ids=None, assign_shift: float = 0.0, follow_shift: float = 0.0) -> dict:
     """Per pattern: the sessions' fitted humans (``session_humans``), their spread, and a check of g.
 
     ``ids``: participant ids to fit on (default: every session); a k-fold
@@ -230,10 +248,11 @@ def fit_population(study_frames: StudyFrames, ids=None) -> dict:
     rates = session_rates(study_frames)
     if ids is not None:
         rates = rates[rates["id"].isin(set(ids))].reset_index(drop=True)
-    humans = session_humans(rates)
+    humans = session_humans(rates, assign_shift, follow_shift)
     fit: dict = {"patterns": {}, "constants": {
         "d_handle_m": D_HANDLE_M, "speed_quantile": SPEED_QUANTILE, "jitter_fraction": JITTER_FRACTION,
-        "assign_poly": list(ASSIGN_POLY), "prior_weight": PRIOR_WEIGHT,
+        "assign_poly": list(ASSIGN_POLY), "prior_weight": PRIOR_WEIGHT, "assign_shift": assign_shift,
+        "follow_shift": follow_shift,
     }}
     for pat in PATTERNS:
         sub = humans[humans["pattern"] == pat]
