@@ -32,7 +32,9 @@ from hrcsim.userstudy.data import PATTERNS, StudyFrames
 # SPEC §4: g(p) = 0.3636 p^2 - 1.356 p + 0.9982 (the 2022 reference model).
 ASSIGN_POLY = (0.3636, -1.356, 0.9982)
 D_HANDLE_M = 6.0  # picking, scanning and placing as an equivalent distance (SPEC §2 calibration)
-ASSIGN_TIME_S = 2.0  # tablet time of an assignment (config HumanConfig.assign_time_s)
+# Time of an assignment to the robot, from the human's previous event: the dev sessions'
+# median (``assign_gap_s``); population/study.yaml sets human.assign_time_s to the same.
+ASSIGN_TIME_S = 28.6
 NOMINAL_SPEED = 1.2  # m/s, the planner's nominal human speed (SPEC §2)
 # The human's event gaps hold walking plus deciding, waiting at the red light
 # and idling; the fast end of the per-event speeds approximates pure work.
@@ -51,6 +53,19 @@ CANCEL = "Cancel_Assign"
 # Pseudo-observations at the pattern's pooled rate added to each session's counts
 # (a Beta prior): a session with few own moves gets a rate near its pattern's.
 PRIOR_WEIGHT = 2.0
+
+
+def assign_gap_s(frames: StudyFrames) -> float:
+    """Median time from the human's previous logged event (or the session's start) to an assignment."""
+    gaps = []
+    for (pid, task), h in frames.human_actions.groupby(["id", "task"], sort=False):
+        h = h.sort_values("seq")
+        start = frames.tasks.loc[(frames.tasks["id"] == pid) & (frames.tasks["task"] == task),
+                                 "t_experiment_start"].iloc[0]
+        t = h["t"].to_numpy(float)
+        prev = np.concatenate([[start], t[:-1]])
+        gaps.extend((t - prev)[h["type"].isin(OWN_ASSIGN).to_numpy()])
+    return float(np.median(gaps))
 
 
 def g_assign(p_follow) -> np.ndarray:

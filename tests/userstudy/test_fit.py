@@ -111,3 +111,36 @@ def test_fit_on_some_participants_uses_only_theirs(dev):
     assert seen and seen <= set(train)
     full = fit_population(dev)
     assert sum(p["n_sessions"] for p in full["patterns"].values()) == 69
+
+
+@needs_dev
+def test_assign_time_is_the_measured_gap_in_fit_and_config(dev):
+    from omegaconf import OmegaConf
+
+    from hrcsim.config import conf_dir
+    from hrcsim.userstudy import fit
+
+    gap = fit.assign_gap_s(dev)
+    assert fit.ASSIGN_TIME_S == pytest.approx(gap, abs=0.05)
+    study = OmegaConf.load(f"{conf_dir()}/population/study.yaml")
+    assert study.human.assign_time_s == pytest.approx(fit.ASSIGN_TIME_S)
+
+
+def test_logit_shift_moves_rates_monotonically_and_keeps_the_ends():
+    from hrcsim.userstudy.fit import shift_logit
+
+    p = np.array([0.0, 0.1, 0.5, 0.9, 1.0])
+    np.testing.assert_array_equal(shift_logit(p, 0.0), p)
+    up = shift_logit(p, 1.0)
+    assert up[0] == 0.0 and up[-1] == 1.0
+    assert (up[1:-1] > p[1:-1]).all() and up[2] == pytest.approx(1 / (1 + np.exp(-1.0)))
+    np.testing.assert_allclose(shift_logit(up, -1.0), p, atol=1e-12)
+
+
+@needs_dev
+def test_shifted_fit_raises_every_assignment_rate(dev):
+    rates = session_rates(dev)
+    base, up = session_humans(rates), session_humans(rates, assign_shift=1.0)
+    for p in ("p_assign_first", "p_assign_empty", "p_assign_queued"):
+        assert (up[p] >= base[p]).all() and (up[p] > base[p]).any()
+    np.testing.assert_array_equal(up["p_follow"], base["p_follow"])
