@@ -1,11 +1,12 @@
 """Simulating the real study's population and comparing it with the real sessions.
 
-``population=study`` draws synthetic humans whose following, error and
-assignment rates and effective speed are resampled from the dev sessions of
-each pattern (``hrcsim.userstudy.fit``), runs them with the configured
-planner on that pattern, and compares per pattern the simulated and the real
-distributions of: subtasks the robot assigned to the human, subtasks the
-human assigned to the robot, human errors, and oep.
+``population=study`` simulates, per pattern, each real session's fitted
+study human (``hrcsim.userstudy.fit.session_humans``: following, three
+assignment rates, error rate, speed) in turn with the configured planner, and
+compares per pattern the simulated and the real distributions of: subtasks
+the robot assigned to the human, subtasks the human assigned to the robot,
+human errors, oep and makespan (the real mean's 95% CI; a KS test for the
+two assignment counts). docs/study.md has the model, the fit and the result.
 """
 
 from __future__ import annotations
@@ -37,15 +38,13 @@ def study_dir(cfg) -> str:
     return cfg.population.data or str(study_data.default_study_dir() / "dev")
 
 
-def cells_for(fit: dict, pattern: str, n: int, seed: int, planner_cfg) -> list[population.Cell]:
+def cells_for(fit: dict, pattern: str, n: int, planner_cfg) -> list[population.Cell]:
     """n synthetic humans for one pattern: the pattern's fitted sessions in turn (episode i: session i mod S).
 
     Each real session's fitted human (``study_population.session_humans``) is
     simulated n / S times, so the simulated sample weighs every session
-    alike, as the real sample does. ``seed`` is unused (kept for the caller's
-    signature); the episodes' own PRNG streams come from the run's seed.
+    alike, as the real sample does. The episodes' PRNG streams come from the run's seed.
     """
-    del seed
     sessions = fit["patterns"][pattern]["sessions"]
     n_s = fit["patterns"][pattern]["n_sessions"]
     col = {p: np.asarray(sessions[p], float) for p in study_population.STUDY_PARAMS}
@@ -95,9 +94,9 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
                                           follow_shift=float(pop.follow_logit_shift))
     eps, trs = [], []
     offset = 0
-    for k, pattern in enumerate(cfg.population.patterns):
+    for pattern in cfg.population.patterns:
         pcfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, pattern=pattern))
-        cells = cells_for(fit, pattern, int(cfg.n_humans), int(cfg.seed) + k, planner_cfg)
+        cells = cells_for(fit, pattern, int(cfg.n_humans), planner_cfg)
         table = population.individuals(cells)
         r = simulate.simulate(pcfg, cells, progress=progress, table=table)
         e = r.episodes.copy()
