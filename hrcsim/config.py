@@ -605,6 +605,9 @@ class SolverConfig:
     processes: int = param(0, Int(0), "worker processes for a batch of decisions; 0 = one per core")
     min_batch_for_pool: int = param(64, Int(0), "fewer pending decisions than this are solved in-process")
     cache: bool = param(True, BOOL, "reuse the plan of a decision seen before (exact)")
+    build: str = param("proto", OneOf(("proto", "reference")),
+                       "how the CP-SAT models are written: proto = straight into the CpModelProto (fast); "
+                       "reference = through cp_model's modelling layer; the same models either way")
     schedule_memo: bool = param(True, BOOL, "reuse a schedule across decisions that differ only in beliefs (exact)")
     max_fallback_share: float = param(
         0.0, Num(0.0, 1.0, noun="a share"),

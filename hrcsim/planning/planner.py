@@ -107,6 +107,7 @@ KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
+BUILDS = ("proto", "reference")  # solver.build: how the CP-SAT models are written (the same models either way)
 
 
 @dataclass(frozen=True)
@@ -654,6 +655,17 @@ class Planner:
         self.schedules: dict[bytes, Optional[Schedule]] = {}
         self.schedule_memo = bool(getattr(solver_cfg, "schedule_memo", True))
         self.schedule_hits = 0
+        # How the two models are built (solver.build): "proto" writes the CpModelProto directly
+        # (hrcsim.planning.proto, the same models), "reference" goes through cp_model's modelling layer.
+        self.build = str(getattr(solver_cfg, "build", "proto"))
+        if self.build == "proto":
+            from hrcsim.planning import proto
+
+            self._allocate, self._schedule_model = proto.allocate, proto.schedule
+        elif self.build == "reference":
+            self._allocate, self._schedule_model = _allocate, _schedule
+        else:
+            raise ValueError(f"solver.build={self.build!r}: allowed: {list(BUILDS)}")
 
     def plan(self, d: Decision) -> Plan:
         """The plan for one decision (from the cache when the same instance was seen)."""
@@ -680,7 +692,7 @@ class Planner:
         forbidden: list[np.ndarray] = []
         retries = 0
         while True:
-            q, alloc_status = _allocate(inst, self.scale, forbidden, self.params)
+            q, alloc_status = self._allocate(inst, self.scale, forbidden, self.params)
             self.solves += 1
             if q is None:
                 return _fallback_plan(inst, retries)
@@ -698,7 +710,7 @@ class Planner:
             self.schedule_hits += 1
             return self.schedules[key]
         stops = wall_stops()
-        sch = _schedule(inst, q, self.params)
+        sch = self._schedule_model(inst, q, self.params)
         self.solves += 1
         if key is None or wall_stops() != stops:  # a schedule the wall clock cut short is not memoised
             return sch

@@ -1,0 +1,307 @@
+"""The planner's two CP-SAT models written straight into a ``CpModelProto`` (the fast path).
+
+``planner._allocate`` and ``planner._schedule`` build their models through
+OR-Tools' Python modelling layer (``cp_model.CpModel``): a Python object per
+variable and per expression, then a canonical linear form. That layer is
+about a fifth of a decision's time. This module writes the same protos field
+by field from the same ``Instance``: the same variables in the same order,
+with the same names and domains, the same constraints in the same order with
+the same canonical terms (sorted by variable, zero coefficients dropped,
+constants moved into the domain) and the same objective. CP-SAT with one
+worker and a deterministic limit returns the same answer for the same proto
+and parameters, so a plan does not depend on the path that built it.
+``tests/planning/test_proto.py`` compares the two protos text for text on
+recorded and generated decisions, and whole runs' episode tables.
+
+It also solves without ``CpSolver``: one ``SatParameters`` message per
+setting (``CpSolver`` builds one per solve), a fresh ``SolveWrapper`` per
+solve (as ``CpSolver.solve`` makes), and the solution read as one list
+instead of one ``value()`` call per variable.
+
+A rule change in ``_allocate`` / ``_schedule`` must be made here too; the
+proto test names the first model that differs.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+from ortools.sat import sat_parameters_pb2
+from ortools.sat.python import cp_model_helper as cmh
+
+from hrcsim.model import task
+from hrcsim.planning import planner as pm
+
+INT_MAX = 2**63 - 1  # CP-SAT's unbounded side of a linear domain (int64)
+INT_MIN = -(2**63)
+_PRED = [int(p) for p in task.predecessor()]
+_OPTIMAL = int(cmh.CpSolverStatus.OPTIMAL)
+_FEASIBLE = int(cmh.CpSolverStatus.FEASIBLE)
+_UNKNOWN = int(cmh.CpSolverStatus.UNKNOWN)
+_STATUS_NAMES = {int(v): k for k, v in cmh.CpSolverStatus.__members__.items()}
+
+_PARAMS: dict[tuple, sat_parameters_pb2.SatParameters] = {}
+
+
+def sat_parameters(params: pm.SolveParams, linearization_level: Optional[int] = None):
+    """The parameters ``planner._solver`` sets, as one message kept per setting."""
+    key = (params, linearization_level)
+    p = _PARAMS.get(key)
+    if p is None:
+        p = _PARAMS[key] = pm._solver(params, linearization_level).parameters
+    return p
+
+
+def solve(proto: cmh.CpModelProto, params: pm.SolveParams, linearization_level: Optional[int] = None):
+    """CP-SAT's response for ``proto``, as ``CpSolver.solve`` would give it; counts wall-clock stops."""
+    w = cmh.SolveWrapper()
+    w.set_parameters(sat_parameters(params, linearization_level))
+    r = w.solve(proto)
+    status = int(r.status)
+    if status in (_FEASIBLE, _UNKNOWN) and not (
+        params.deterministic_limit > 0 and r.deterministic_time >= params.deterministic_limit
+    ):
+        pm._WALL_STOPS[0] += 1  # the rule of planner.stopped_by_wall
+    return r, status
+
+
+def _var(variables, name: str, lo: int, hi: int) -> None:
+    v = variables.add()
+    v.name = name
+    v.domain.extend((lo, hi))
+
+
+def _linear(cons, terms: dict, lo: int, hi: int, enforce: Optional[int] = None) -> None:
+    """lo <= sum(coeff * var) <= hi, in cp_model's canonical form (terms sorted, zeros dropped)."""
+    c = cons.add()
+    if enforce is not None:
+        c.enforcement_literal.append(enforce)
+    lin = c.linear
+    ks = sorted(k for k, v in terms.items() if v)
+    lin.vars.extend(ks)
+    lin.coeffs.extend([terms[k] for k in ks])
+    lin.domain.extend((lo, hi))
+
+
+def _interval(cons, name: str, start: int, size: int, end: int) -> None:
+    c = cons.add()
+    c.name = name
+    iv = c.interval
+    st, en = iv.start, iv.end
+    st.vars.append(start)
+    st.coeffs.append(1)
+    en.vars.append(end)
+    en.coeffs.append(1)
+    iv.size.offset = size
+
+
+def _objective(p, terms: dict) -> None:
+    ob = p.objective
+    ks = sorted(k for k, v in terms.items() if v)
+    ob.vars.extend(ks)
+    ob.coeffs.extend([terms[k] for k in ks])
+    ob.scaling_factor = 1.0
+
+
+def allocation_proto(inst: pm.Instance, scale: int, idx: list, clauses: list):
+    """The proto of ``planner._allocate``'s model, and the variable index of each q."""
+    ch, cr, load = pm.allocation_costs(inst, scale)
+    ch, cr = ch.tolist(), cr.tolist()
+    robot_can, human_can, startable = inst.robot_can.tolist(), inst.human_can.tolist(), inst.startable.tolist()
+    dh = inst.dh.tolist()
+    p = cmh.CpModelProto()
+    variables, cons = p.variables, p.constraints
+    qv = {}
+    for k, i in enumerate(idx):
+        _var(variables, f"q{i}", 0, 1)
+        qv[i] = k
+    for i in idx:
+        if not robot_can[i]:
+            _linear(cons, {qv[i]: 1}, pm.Q_HUMAN, pm.Q_HUMAN)
+        if not human_can[i]:
+            _linear(cons, {qv[i]: 1}, pm.Q_ROBOT, pm.Q_ROBOT)
+    ub = int(max(sum(ch[i] for i in idx), sum(cr[i] for i in idx) + load))
+    z = len(idx)
+    _var(variables, "z", 0, ub)
+    t = {qv[i]: -ch[i] for i in idx}
+    t[z] = 1
+    _linear(cons, t, 0, INT_MAX)
+    t = {qv[i]: cr[i] for i in idx}
+    t[z] = 1
+    _linear(cons, t, sum(cr[i] for i in idx) + load, INT_MAX)
+    u = [i for i in idx if startable[i]]
+    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
+    if u and keep:
+        _linear(cons, {qv[i]: 1 for i in u}, INT_MIN, len(u) - 1)
+    for f in clauses:
+        c = cons.add()
+        c.bool_or.literals.extend([qv[i] if f[i] == pm.Q_ROBOT else -qv[i] - 1 for i in idx])
+    weight = sum(dh[i] for i in idx) + 1
+    t = {qv[i]: dh[i] for i in idx}
+    t[z] = weight
+    _objective(p, t)
+    return p, qv
+
+
+def allocate(
+    inst: pm.Instance, scale: int, forbidden: Sequence[np.ndarray], params: pm.SolveParams
+) -> tuple[Optional[np.ndarray], str]:
+    """``planner._allocate`` on the proto path: (q, status) or (None, reason)."""
+    idx = np.flatnonzero(inst.in_i).tolist()
+    q_out = np.full(task.N_SPOTS, pm.NOT_IN_I, dtype=np.int64)
+    clauses = []
+    for f in forbidden:
+        f = np.asarray(f)
+        if np.array_equal(f < 0, ~inst.in_i):
+            clauses.append(f.tolist())
+    if not idx:
+        if any(all(x == pm.NOT_IN_I for x in f) for f in clauses):
+            return None, "infeasible"
+        return q_out, pm.STATUS_OPTIMAL
+    proto, qv = allocation_proto(inst, scale, idx, clauses)
+    r, status = solve(proto, params)
+    if status not in (_OPTIMAL, _FEASIBLE):
+        return None, _STATUS_NAMES[status].lower()
+    sol = r.solution
+    for i in idx:
+        q_out[i] = int(bool(sol[qv[i]]))
+    return q_out, pm.STATUS_OPTIMAL if status == _OPTIMAL else pm.STATUS_FEASIBLE
+
+
+def schedule_proto(inst: pm.Instance, q: np.ndarray):
+    """The proto of ``planner._schedule``'s model and what reading its solution needs."""
+    ql = np.asarray(q).tolist()
+    in_i = inst.in_i.tolist()
+    idx = [i for i in range(task.N_SPOTS) if in_i[i]]
+    corr = np.flatnonzero(inst.corr).tolist()
+    dh, dr = inst.dh.tolist(), inst.dr.tolist()
+    human_busy, pred_taken, startable = inst.human_busy.tolist(), inst.pred_taken.tolist(), inst.startable.tolist()
+    human = [i for i in idx if ql[i] == pm.Q_HUMAN]
+    robot = [i for i in idx if ql[i] == pm.Q_ROBOT]
+    dur = {i: dh[i] if ql[i] == pm.Q_HUMAN else dr[i] for i in idx}
+    busy_end = int(inst.busy_end)
+    horizon = busy_end + sum(dur.values()) + sum(dr[i] for i in corr)
+    release = inst.rules.release_on_selection
+
+    p = cmh.CpModelProto()
+    variables, cons = p.variables, p.constraints
+    s, e, iv, se, ee, ive = {}, {}, {}, {}, {}, {}
+    n = 0
+    for i in idx:
+        _var(variables, f"s{i}", 0, horizon)
+        _var(variables, f"e{i}", 0, horizon)
+        s[i], e[i] = n, n + 1
+        n += 2
+        _interval(cons, f"t{i}", s[i], dur[i], e[i])
+        iv[i] = len(cons) - 1
+    for i in corr:
+        _var(variables, f"se{i}", 0, horizon)
+        _var(variables, f"ee{i}", 0, horizon)
+        se[i], ee[i] = n, n + 1
+        n += 2
+        _interval(cons, f"te{i}", se[i], dr[i], ee[i])
+        ive[i] = len(cons) - 1
+
+    def ready(i):
+        """Lower bounds of spot i's placement: ("var", index) or a constant (planner._schedule's ready)."""
+        pr = _PRED[i]
+        bounds = []
+        if pr >= 0 and in_i[pr]:
+            bounds.append(("var", e[pr]))
+        elif pr >= 0 and human_busy[pr] and not (release and pred_taken[i]):
+            bounds.append(busy_end)
+        if i in ee:
+            bounds.append(("var", ee[i]))
+        return bounds
+
+    for i in idx:
+        for b in ready(i):
+            if isinstance(b, tuple):
+                _linear(cons, {s[i]: 1, b[1]: -1}, 0, INT_MAX)
+            else:
+                _linear(cons, {s[i]: 1}, b, INT_MAX)
+
+    human_iv = [iv[i] for i in human]
+    if busy_end > 0:
+        c = cons.add()
+        c.name = "busy"
+        bi = c.interval
+        bi.start.offset = 0  # present and empty, as cp_model writes a constant 0
+        bi.end.offset = busy_end
+        bi.size.offset = busy_end
+        human_iv.append(len(cons) - 1)
+    cons.add().no_overlap.intervals.extend(human_iv)
+    cons.add().no_overlap.intervals.extend([iv[i] for i in robot] + [ive[i] for i in corr])
+
+    v = [("place", i) for i in robot if startable[i]] + [("correct", i) for i in corr]
+    first = {}
+    if v:
+        for kind, i in v:
+            _var(variables, f"b_{kind}{i}", 0, 1)
+            first[(kind, i)] = n
+            _linear(cons, {s[i] if kind == "place" else se[i]: 1}, 0, 0, enforce=n)
+            n += 1
+        cons.add().exactly_one.literals.extend(list(first.values()))
+
+    mk = n
+    _var(variables, "makespan", busy_end, horizon)
+    lm = cons.add().lin_max
+    lm.target.vars.append(mk)
+    lm.target.coeffs.append(1)
+    x = lm.exprs.add()
+    if busy_end:
+        x.offset = busy_end
+    else:
+        x.offset = 0  # an empty expression, as cp_model writes the constant 0
+    for var in list(e.values()) + list(ee.values()):
+        x = lm.exprs.add()
+        x.vars.append(var)
+        x.coeffs.append(1)
+    tie = {k: dr[k[1]] * len(v) + r for r, k in enumerate(v)}
+    t = {b: tie[k] for k, b in first.items()}
+    t[mk] = max(tie.values(), default=0) + 1
+    _objective(p, t)
+    return p, dict(s=s, e=e, se=se, ee=ee, first=first, mk=mk, ready=ready, idx=idx, human=human)
+
+
+def schedule(inst: pm.Instance, q: np.ndarray, params: pm.SolveParams) -> Optional[pm.Schedule]:
+    """``planner._schedule`` on the proto path; None when no schedule was found."""
+    q = np.asarray(q)
+    proto, m = schedule_proto(inst, q)
+    r, status = solve(proto, params, pm.SCHEDULE_LINEARIZATION_LEVEL)
+    if status not in (_OPTIMAL, _FEASIBLE):
+        return None
+    sol = list(r.solution)
+
+    def values(vars_: dict) -> np.ndarray:
+        out = np.full(task.N_SPOTS, -1, dtype=np.int64)
+        for i, k in vars_.items():
+            out[i] = sol[k]
+        return out
+
+    sa = np.full(task.N_SPOTS, -1, dtype=np.int64)
+    state = inst.state.tolist()
+    in_i = inst.in_i.tolist()
+    pred_taken = inst.pred_taken.tolist()
+    for i in m["human"]:
+        if state[i] == task.ASSIGNED_HUMAN:
+            continue  # not an allocation subtask
+        taken = pred_taken[i] and not in_i[_PRED[i]]
+        bounds = m["ready"](i)
+        if taken:
+            bounds = bounds[1:]
+        sa[i] = max([0] + [sol[b[1]] if isinstance(b, tuple) else b for b in bounds])
+    chosen = [k for k, b in m["first"].items() if sol[b]]
+    return pm.Schedule(
+        status=pm.STATUS_OPTIMAL if status == _OPTIMAL else pm.STATUS_FEASIBLE,
+        makespan=int(sol[m["mk"]]),
+        q=q.copy(),
+        start=values(m["s"]),
+        end=values(m["e"]),
+        alloc_start=sa,
+        corr_start=values(m["se"]),
+        corr_end=values(m["ee"]),
+        busy_end=inst.busy_end,
+        first_robot=chosen[0] if chosen else (),
+    )
