@@ -79,35 +79,53 @@ CLOCK = Clock()
 
 @contextlib.contextmanager
 def timed(clock: Clock = CLOCK):
-    """Time every CP-SAT solve() and the building of every planner model, into ``clock``."""
+    """Time every CP-SAT solve() and the building of every planner model, into ``clock``.
+
+    Both build paths (``solver.build``): the modelling layer's (from ``planner._Model()`` to
+    ``CpSolver.solve``) and the proto path's (from ``proto.allocation_proto`` / ``schedule_proto``
+    to ``proto.solve``, which stands for ``CpSolver.solve``: parameters, ``SolveWrapper``, search).
+    """
     from ortools.sat.python import cp_model
 
     from hrcsim.planning import planner as pm
+    from hrcsim.planning import proto
 
     model, solver = pm._Model, cp_model.CpSolver
     own_init = "__init__" in vars(model)
     orig_init, orig_solve = model.__init__, solver.solve
+    orig_pa, orig_ps, orig_psolve = proto.allocation_proto, proto.schedule_proto, proto.solve
 
     def init(self, *a, **k):
         clock.mark = time.perf_counter()
         orig_init(self, *a, **k)
 
-    def solve(self, m, *a, **k):
-        t0 = time.perf_counter()
-        if clock.mark is not None:
-            clock.build_s += t0 - clock.mark
-            clock.mark = None
-        try:
-            return orig_solve(self, m, *a, **k)
-        finally:
-            clock.solve_s += time.perf_counter() - t0
-            clock.models += 1
+    def marked(build):
+        def f(*a, **k):
+            clock.mark = time.perf_counter()
+            return build(*a, **k)
+        return f
 
-    model.__init__, solver.solve = init, solve
+    def timed_solve(run):
+        def f(*a, **k):
+            t0 = time.perf_counter()
+            if clock.mark is not None:
+                clock.build_s += t0 - clock.mark
+                clock.mark = None
+            try:
+                return run(*a, **k)
+            finally:
+                clock.solve_s += time.perf_counter() - t0
+                clock.models += 1
+        return f
+
+    model.__init__, solver.solve = init, timed_solve(orig_solve)
+    proto.allocation_proto, proto.schedule_proto = marked(orig_pa), marked(orig_ps)
+    proto.solve = timed_solve(orig_psolve)
     try:
         yield clock
     finally:
         solver.solve = orig_solve
+        proto.allocation_proto, proto.schedule_proto, proto.solve = orig_pa, orig_ps, orig_psolve
         if own_init:
             model.__init__ = orig_init
         else:
@@ -195,57 +213,68 @@ def _split(planner_s: float, t: dict) -> dict:
         if planner_s > 0 else {}
 
 
-def recorded(ds, solver_cfg, cprofile_top: int = 0) -> dict:
-    """Each decision once through a fresh in-process Planner (no plan cache)."""
+def recorded(ds, solver_cfg, cprofile_top: int = 0, builds=("proto",)) -> dict:
+    """Each decision once through a fresh in-process Planner per build path (no plan cache).
+
+    With several ``builds`` the paths take turns decision by decision (the order rotating), so
+    a loaded machine slows them alike; each gets its own result under its name.
+    """
     from hrcsim.planning import planner as pm
 
-    p = pm.Planner(replace(solver_cfg, cache=False))
-    wall, solve, build, models = [], [], [], []
+    planners = {b: pm.Planner(replace(solver_cfg, cache=False, build=b)) for b in builds}
+    rows = {b: {"wall": [], "solve": [], "build": [], "models": []} for b in builds}
     with timed() as clock:
-        for d in ds:
-            c0 = clock.read()
-            t0 = time.perf_counter()
-            p.plan(d)
-            wall.append(time.perf_counter() - t0)
-            c = _delta(c0, clock.read())
-            solve.append(c["solve_s"])
-            build.append(c["build_s"])
-            models.append(c["models"])
-    wall, solve, build = (np.asarray(x, float) for x in (wall, solve, build))
-    tot = {"planner_s": float(wall.sum()), "solve_s": float(solve.sum()), "build_s": float(build.sum()),
-           "models": int(np.sum(models))}
-    solved = solve > 0
-    out = {
-        "decisions": len(ds),
-        "models": tot["models"],
-        "schedule_memo_hits": int(p.schedule_hits),
-        "planner_ms_per_decision": {"p50": 1e3 * common.pct(wall, 50), "mean": 1e3 * float(wall.mean())},
-        "solve_ms_per_decision": {"p50": 1e3 * common.pct(solve, 50), "mean": 1e3 * float(solve.mean())},
-        "build_ms_per_model": 1e3 * tot["build_s"] / max(1, tot["models"]),
-        "solve_ms_per_model": 1e3 * tot["solve_s"] / max(1, tot["models"]),
-        "overhead_ratio": tot["planner_s"] / tot["solve_s"] if tot["solve_s"] else float("nan"),
-        "overhead_ratio_median_per_decision": float(np.median(wall[solved] / solve[solved])) if solved.any() else float("nan"),
-        "split": _split(tot["planner_s"], tot),
-        "totals": tot,
-    }
+        for n, d in enumerate(ds):
+            order = builds[n % len(builds):] + builds[: n % len(builds)]
+            for b in order:
+                c0 = clock.read()
+                t0 = time.perf_counter()
+                planners[b].plan(d)
+                rows[b]["wall"].append(time.perf_counter() - t0)
+                c = _delta(c0, clock.read())
+                rows[b]["solve"].append(c["solve_s"])
+                rows[b]["build"].append(c["build_s"])
+                rows[b]["models"].append(c["models"])
+    out = {}
+    for b in builds:
+        wall, solve, build = (np.asarray(rows[b][x], float) for x in ("wall", "solve", "build"))
+        tot = {"planner_s": float(wall.sum()), "solve_s": float(solve.sum()), "build_s": float(build.sum()),
+               "models": int(np.sum(rows[b]["models"]))}
+        solved = solve > 0
+        out[b] = {
+            "decisions": len(ds),
+            "models": tot["models"],
+            "schedule_memo_hits": int(planners[b].schedule_hits),
+            "planner_ms_per_decision": {"p50": 1e3 * common.pct(wall, 50), "mean": 1e3 * float(wall.mean())},
+            "solve_ms_per_decision": {"p50": 1e3 * common.pct(solve, 50), "mean": 1e3 * float(solve.mean())},
+            "build_ms_per_model": 1e3 * tot["build_s"] / max(1, tot["models"]),
+            "solve_ms_per_model": 1e3 * tot["solve_s"] / max(1, tot["models"]),
+            "overhead_ratio": tot["planner_s"] / tot["solve_s"] if tot["solve_s"] else float("nan"),
+            "overhead_ratio_median_per_decision": float(np.median(wall[solved] / solve[solved])) if solved.any() else float("nan"),
+            "split": _split(tot["planner_s"], tot),
+            "totals": tot,
+        }
     if cprofile_top:
-        q = pm.Planner(replace(solver_cfg, cache=False))
-        pr = cProfile.Profile()
-        pr.enable()
-        for d in ds:
-            q.plan(d)
-        pr.disable()
-        st = pstats.Stats(pr, stream=io.StringIO())
-        rows = sorted(st.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:cprofile_top]
-        out["cprofile_top_tottime"] = [
-            {"function": f"{Path(f).name}:{ln}({fn})", "calls": nc, "tottime_s": tt, "cumtime_s": ct}
-            for (f, ln, fn), (_, nc, tt, ct, _) in rows]
+        for b in builds:
+            q = pm.Planner(replace(solver_cfg, cache=False, build=b))
+            pr = cProfile.Profile()
+            pr.enable()
+            for d in ds:
+                q.plan(d)
+            pr.disable()
+            st = pstats.Stats(pr, stream=io.StringIO())
+            top = sorted(st.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:cprofile_top]
+            out[b]["cprofile_top_tottime"] = [
+                {"function": f"{Path(f).name}:{ln}({fn})", "calls": nc, "tottime_s": tt, "cumtime_s": ct}
+                for (f, ln, fn), (_, nc, tt, ct, _) in top]
     return out
 
 
-def through_pool(cfg, cells, per_cell) -> dict:
+def through_pool(cfg, cells, per_cell, build: str = "proto") -> dict:
     """One instrumented run with timed solves in the main process and in every worker."""
     from hrcsim.run import simulate
+
+    cfg = replace(cfg, solver=replace(cfg.solver, build=build))
 
     with timed_pool() as (clock, dispatch), common.instrumented() as pools:
         c0 = clock.read()
@@ -274,6 +303,17 @@ def through_pool(cfg, cells, per_cell) -> dict:
             "solver_dispatch": dispatch["s"] / t.planning_s if t.planning_s else float("nan"),
             "outside (decisions, cache keys, store)": 1 - dispatch["s"] / t.planning_s if t.planning_s else float("nan"),
         },
+        # Per solved decision, in wall time: the profile of the planning wall. "ipc" is the dispatch
+        # wall the planner's own time cannot fill when spread evenly over the processes (pickling,
+        # pipes, waiting, imbalance); 0 up to noise with one process.
+        "profile_ms_per_solved": {
+            "search": 1e3 * tot["solve_s"] / int(p.n_procs) / solved,
+            "build": 1e3 * tot["build_s"] / int(p.n_procs) / solved,
+            "python_planner": 1e3 * (planner_s - tot["solve_s"] - tot["build_s"]) / int(p.n_procs) / solved,
+            "ipc": 1e3 * max(0.0, dispatch["s"] - planner_s / int(p.n_procs)) / solved,
+            "python_pool": 1e3 * (t.planning_s - dispatch["s"]) / solved,
+            "transfer (not planning)": 1e3 * t.transfer_s / solved,
+        },
         "split": _split(planner_s, tot),  # of the planner's own time, summed over the processes
         "totals": {"planner_s": planner_s, "dispatch_s": dispatch["s"], **tot},
     }
@@ -284,27 +324,27 @@ def through_pool(cfg, cells, per_cell) -> dict:
 
 def report(doc: dict) -> str:
     lines = []
-    if "recorded" in doc:
-        r = doc["recorded"]
+    for b, r in doc.get("recorded", {}).items():
         s = r["split"]
         lines.append(
-            f"recorded: {r['decisions']} decisions, {r['models']} models ({r['schedule_memo_hits']} schedule memo hits); "
+            f"recorded [{b}]: {r['decisions']} decisions, {r['models']} models ({r['schedule_memo_hits']} schedule memo hits); "
             f"Planner.plan {r['planner_ms_per_decision']['mean']:.2f} ms/decision (p50 {r['planner_ms_per_decision']['p50']:.2f}), "
             f"solve() {r['solve_ms_per_decision']['mean']:.2f} ms; overhead ratio {r['overhead_ratio']:.2f} "
             f"(median per decision {r['overhead_ratio_median_per_decision']:.2f}); "
             f"build {100 * s['build']:.0f} % / search {100 * s['search']:.0f} % / rest {100 * s['rest']:.0f} %")
         for row in r.get("cprofile_top_tottime", []):
             lines.append(f"    {row['tottime_s']:8.3f} s {row['calls']:>8d}  {row['function']}")
-    if "pool" in doc:
-        r = doc["pool"]
+    for b, r in doc.get("pool", {}).items():
         s, q = r["split"], r["planning_split"]
+        prof = ", ".join(f"{k} {v:.2f}" for k, v in r["profile_ms_per_solved"].items())
         lines.append(
-            f"pool: {r['episodes']} episodes, {r['processes']} process(es), {r['solved']} solved of {r['decisions']}; "
+            f"pool [{b}]: {r['episodes']} episodes, {r['processes']} process(es), {r['solved']} solved of {r['decisions']}; "
             f"planning {r['planning_ms_per_solved']:.2f} ms wall per solved decision "
             f"({100 * q['solver_dispatch']:.0f} % in the solver dispatch), Planner.plan {r['planner_ms_per_solved']:.2f} ms, "
             f"solve() {r['solve_ms_per_solved']:.2f} ms; overhead ratio {r['overhead_ratio']:.2f}, "
             f"planner/solve {r['planner_over_solve']:.2f}; "
-            f"build {100 * s['build']:.0f} % / search {100 * s['search']:.0f} % / rest {100 * s['rest']:.0f} %")
+            f"build {100 * s['build']:.0f} % / search {100 * s['search']:.0f} % / rest {100 * s['rest']:.0f} %\n"
+            f"    wall ms per solved decision: {prof}")
     return "\n".join(lines)
 
 
@@ -318,10 +358,13 @@ def main(argv=None) -> int:
     ap.add_argument("--cell", default=common.MID_CELL)
     ap.add_argument("--cprofile", type=int, default=0, metavar="N", help="top N functions of a profiled pass")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="Hydra override")
+    ap.add_argument("--builds", default="reference,proto",
+                    help="solver.build paths measured side by side (recorded: interleaved; pool: one run each)")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--quick", action="store_true", help=f"{SAMPLE_DECISIONS.name}, 1 human per cell (CI)")
     a = ap.parse_args(argv)
     parts = set(a.part.split(","))
+    builds = tuple(a.builds.split(","))
     if not any(o.split("=", 1)[0].lstrip("+") == "dynamics" for o in a.set):
         a.set = ["dynamics=event", *a.set]  # the planner's benchmark; the config's default is mjx
     path = a.decisions or (SAMPLE_DECISIONS if a.quick else DEFAULT_DECISIONS)
@@ -335,10 +378,10 @@ def main(argv=None) -> int:
         df = common.load_decisions(path)
         ds = [df.decisions[i] for i in common.pick(len(df.decisions), a.limit, seed=2)]
         doc["recorded_from"] = {"file": path.name, "of": len(df.decisions), "created": df.meta.get("created")}
-        doc["recorded"] = recorded(ds, cfg.solver, a.cprofile)
+        doc["recorded"] = recorded(ds, cfg.solver, a.cprofile, builds)
     if "pool" in parts:
         cells, per_cell = common.population(cfg, a.population, humans * (27 if a.population == "study" else 1))
-        doc["pool"] = through_pool(cfg, cells, per_cell)
+        doc["pool"] = {b: through_pool(cfg, cells, per_cell, b) for b in builds}
     doc["machine"]["load_avg_end"] = list(os.getloadavg())
     doc["machine"]["cpu_share"] = common.cpu_share(cpu0, common.cpu_times())
     out = common.write_json(a.out or common.RESULTS / ("overhead_quick.json" if a.quick else "overhead.json"), doc)

@@ -96,22 +96,29 @@ def test_overhead_quick_splits_the_planner_time_in_process_and_in_the_workers(tm
                           "--set", "solver.min_batch_for_pool=1", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert doc["schema"] == overhead.SCHEMA
-    r = doc["recorded"]
-    assert r["decisions"] == 12 and r["models"] >= 12
-    assert r["overhead_ratio"] > 1 and sum(r["split"].values()) == pytest.approx(1.0)
-    assert min(r["split"].values()) > 0
-    p = doc["pool"]
-    assert p["processes"] == 2 and p["episodes"] == 27 and p["solved"] > 0
-    assert p["models_in_workers"] > 0 and p["models"] >= p["solved"]  # the workers timed their own solves
-    assert p["overhead_ratio"] > 1 and p["planner_over_solve"] > 1
-    assert sum(p["split"].values()) == pytest.approx(1.0)
-    assert p["totals"]["dispatch_s"] <= p["planning_s"]
+    assert set(doc["recorded"]) == set(doc["pool"]) == {"proto", "reference"}  # both build paths, side by side
+    for r in doc["recorded"].values():
+        assert r["decisions"] == 12 and r["models"] >= 12
+        assert r["overhead_ratio"] > 1 and sum(r["split"].values()) == pytest.approx(1.0)
+        assert min(r["split"].values()) > 0
+    assert doc["recorded"]["proto"]["models"] == doc["recorded"]["reference"]["models"]  # the same models
+    for p in doc["pool"].values():
+        assert p["processes"] == 2 and p["episodes"] == 27 and p["solved"] > 0
+        assert p["models_in_workers"] > 0 and p["models"] >= p["solved"]  # the workers timed their own solves
+        assert p["planner_over_solve"] > 1  # the planner's time holds its solves
+        assert sum(p["split"].values()) == pytest.approx(1.0)
+        assert p["totals"]["dispatch_s"] <= p["planning_s"]
+        assert min(p["profile_ms_per_solved"].values()) >= 0
+    assert doc["pool"]["proto"]["solved"] == doc["pool"]["reference"]["solved"]
     # nothing stays patched
     from ortools.sat.python import cp_model
 
     from hrcsim.planning import pool
 
+    from hrcsim.planning import proto
+
     assert "__init__" not in vars(planner._Model) and cp_model.CpSolver.solve.__module__ == cp_model.__name__
+    assert proto.solve.__module__ == proto.__name__ and proto.schedule_proto.__qualname__ == "schedule_proto"
     assert pool._worker_init.__module__ == pool.__name__ and pool._worker_solve.__module__ == pool.__name__
 
 

@@ -82,6 +82,7 @@ class _Model(cp_model.CpModel):
     def _add_pre_pep8_methods(self) -> None:
         pass
 _REDO_STATES = (task.INITIAL, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT)
+_REDO = np.isin(np.arange(len(task.STATE_NAMES)), _REDO_STATES)  # by state code: np.isin is slow on 20 spots
 
 
 @dataclass(frozen=True)
@@ -274,7 +275,7 @@ def prepare(d: Decision, scale: int) -> Instance:
     # In the human's hand: it is placing a block there (not removing a wrong one).
     in_hand = np.array([p >= 0 and bool(human_busy[p]) and st[p] != task.MISPLACED for p in _PRED])
     # The 2022 world's precedence: a taken predecessor already releases the spot, for the robot too.
-    startable = in_i & robot_can & np.isin(st, _REDO_STATES) & (pred_ready | (in_hand & rules.release_on_selection))
+    startable = in_i & robot_can & _REDO[st] & (pred_ready | (in_hand & rules.release_on_selection))
     pred_taken = in_hand & (rules.preassign or rules.release_on_selection)
     busy_end = int(np.rint(max(0.0, float(d.human_remaining)) * scale))
     if human_busy.any():
@@ -539,7 +540,7 @@ def schedule(
 def feasible_now(inst: Instance) -> np.ndarray:
     """(20,) bool: spots that may be assigned now: chain predecessor in place (or, with
     pre-assignment, in the human's hand), no wrong block."""
-    return inst.in_i & np.isin(inst.state, _REDO_STATES) & (inst.pred_ready | inst.pred_taken)
+    return inst.in_i & _REDO[inst.state] & (inst.pred_ready | inst.pred_taken)
 
 
 def _place_action(inst: Instance, i: int) -> int:
@@ -658,14 +659,16 @@ class Planner:
         # How the two models are built (solver.build): "proto" writes the CpModelProto directly
         # (hrcsim.planning.proto, the same models), "reference" goes through cp_model's modelling layer.
         self.build = str(getattr(solver_cfg, "build", "proto"))
+        if self.build not in BUILDS:
+            raise ValueError(f"solver.build={self.build!r}: allowed: {list(BUILDS)}")
+
+    def _models(self):
+        """(allocate, schedule) of this planner's build path, looked up at each call."""
         if self.build == "proto":
             from hrcsim.planning import proto
 
-            self._allocate, self._schedule_model = proto.allocate, proto.schedule
-        elif self.build == "reference":
-            self._allocate, self._schedule_model = _allocate, _schedule
-        else:
-            raise ValueError(f"solver.build={self.build!r}: allowed: {list(BUILDS)}")
+            return proto.allocate, proto.schedule
+        return _allocate, _schedule
 
     def plan(self, d: Decision) -> Plan:
         """The plan for one decision (from the cache when the same instance was seen)."""
@@ -692,7 +695,7 @@ class Planner:
         forbidden: list[np.ndarray] = []
         retries = 0
         while True:
-            q, alloc_status = self._allocate(inst, self.scale, forbidden, self.params)
+            q, alloc_status = self._models()[0](inst, self.scale, forbidden, self.params)
             self.solves += 1
             if q is None:
                 return _fallback_plan(inst, retries)
@@ -710,7 +713,7 @@ class Planner:
             self.schedule_hits += 1
             return self.schedules[key]
         stops = wall_stops()
-        sch = self._schedule_model(inst, q, self.params)
+        sch = self._models()[1](inst, q, self.params)
         self.solves += 1
         if key is None or wall_stops() != stops:  # a schedule the wall clock cut short is not memoised
             return sch

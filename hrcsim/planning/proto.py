@@ -45,19 +45,25 @@ _PARAMS: dict[tuple, sat_parameters_pb2.SatParameters] = {}
 
 
 def sat_parameters(params: pm.SolveParams, linearization_level: Optional[int] = None):
-    """The parameters ``planner._solver`` sets, as one message kept per setting."""
-    key = (params, linearization_level)
+    """The parameters ``planner._solver`` sets, as one message kept per setting (and per
+    ``planner._solver``, which a test may replace)."""
+    key = (params, linearization_level, pm._solver)
     p = _PARAMS.get(key)
     if p is None:
         p = _PARAMS[key] = pm._solver(params, linearization_level).parameters
     return p
 
 
-def solve(proto: cmh.CpModelProto, params: pm.SolveParams, linearization_level: Optional[int] = None):
-    """CP-SAT's response for ``proto``, as ``CpSolver.solve`` would give it; counts wall-clock stops."""
+def _search(proto: cmh.CpModelProto, parameters) -> cmh.CpSolverResponse:
+    """The CP-SAT call (what ``CpSolver.solve`` runs: a fresh ``SolveWrapper`` per solve)."""
     w = cmh.SolveWrapper()
-    w.set_parameters(sat_parameters(params, linearization_level))
-    r = w.solve(proto)
+    w.set_parameters(parameters)
+    return w.solve(proto)
+
+
+def solve(proto: cmh.CpModelProto, params: pm.SolveParams, linearization_level: Optional[int] = None):
+    """CP-SAT's response for ``proto`` and its status; counts wall-clock stops as ``planner._run`` does."""
+    r = _search(proto, sat_parameters(params, linearization_level))
     status = int(r.status)
     if status in (_FEASIBLE, _UNKNOWN) and not (
         params.deterministic_limit > 0 and r.deterministic_time >= params.deterministic_limit
@@ -66,34 +72,99 @@ def solve(proto: cmh.CpModelProto, params: pm.SolveParams, linearization_level: 
     return r, status
 
 
-def _var(variables, name: str, lo: int, hi: int) -> None:
-    v = variables.add()
+# Pieces that recur across models (a variable with its name and domain, an interval, a precedence)
+# are made once and copied in with one ``extend`` per repeated field: each call into the proto
+# bindings costs about as much as a small constraint's worth of Python. Bounded; cleared when full.
+PIECES_MAX = 200_000
+_PIECES: dict[tuple, object] = {}
+
+
+def _piece(key: tuple, make):
+    x = _PIECES.get(key)
+    if x is None:
+        if len(_PIECES) >= PIECES_MAX:
+            _PIECES.clear()
+        x = _PIECES[key] = make()
+    return x
+
+
+def _new_var(name: str, lo: int, hi: int):
+    v = cmh.IntegerVariableProto()
     v.name = name
     v.domain.extend((lo, hi))
+    return v
 
 
-def _linear(cons, terms: dict, lo: int, hi: int, enforce: Optional[int] = None) -> None:
-    """lo <= sum(coeff * var) <= hi, in cp_model's canonical form (terms sorted, zeros dropped)."""
-    c = cons.add()
+def _var(kind: str, i, lo: int, hi: int):
+    """The variable named kind + i with domain [lo, hi]."""
+    return _piece(("v", kind, i, lo, hi), lambda: _new_var(f"{kind}{i}", lo, hi))
+
+
+def _new_linear(vars_: tuple, coeffs: tuple, lo: int, hi: int, enforce: Optional[int]):
+    c = cmh.ConstraintProto()
     if enforce is not None:
         c.enforcement_literal.append(enforce)
     lin = c.linear
+    lin.vars.extend(vars_)
+    lin.coeffs.extend(coeffs)
+    lin.domain.extend((lo, hi))
+    return c
+
+
+def _linear(terms: dict, lo: int, hi: int, enforce: Optional[int] = None):
+    """lo <= sum(coeff * var) <= hi in cp_model's canonical form: terms sorted, zeros dropped."""
+    ks = tuple(sorted(k for k, v in terms.items() if v))
+    cs = tuple(terms[k] for k in ks)
+    return _piece(("l", ks, cs, lo, hi, enforce), lambda: _new_linear(ks, cs, lo, hi, enforce))
+
+
+def _add_linear(cons, terms: dict, lo: int, hi: int) -> None:
+    """As ``_linear``, written in place (for constraints whose numbers rarely repeat)."""
+    lin = cons.add().linear
     ks = sorted(k for k, v in terms.items() if v)
     lin.vars.extend(ks)
     lin.coeffs.extend([terms[k] for k in ks])
     lin.domain.extend((lo, hi))
 
 
-def _interval(cons, name: str, start: int, size: int, end: int) -> None:
-    c = cons.add()
+def _new_interval(name: str, start: int, size: int, end: int):
+    c = cmh.ConstraintProto()
     c.name = name
     iv = c.interval
-    st, en = iv.start, iv.end
-    st.vars.append(start)
-    st.coeffs.append(1)
-    en.vars.append(end)
-    en.coeffs.append(1)
+    iv.start.vars.append(start)
+    iv.start.coeffs.append(1)
+    iv.end.vars.append(end)
+    iv.end.coeffs.append(1)
     iv.size.offset = size
+    return c
+
+
+def _interval(name: str, start: int, size: int, end: int):
+    return _piece(("i", name, start, size, end), lambda: _new_interval(name, start, size, end))
+
+
+def _new_busy(busy_end: int):
+    c = cmh.ConstraintProto()
+    c.name = "busy"
+    bi = c.interval
+    bi.start.offset = 0  # present and empty, as cp_model writes a constant 0
+    bi.end.offset = busy_end
+    bi.size.offset = busy_end
+    return c
+
+
+def _new_expr(var: Optional[int], offset: int):
+    x = cmh.LinearExpressionProto()
+    if var is None:
+        x.offset = offset  # 0: an empty expression, as cp_model writes a constant 0
+    else:
+        x.vars.append(var)
+        x.coeffs.append(1)
+    return x
+
+
+def _expr(var: Optional[int], offset: int = 0):
+    return _piece(("x", var, offset), lambda: _new_expr(var, offset))
 
 
 def _objective(p, terms: dict) -> None:
@@ -111,32 +182,31 @@ def allocation_proto(inst: pm.Instance, scale: int, idx: list, clauses: list):
     robot_can, human_can, startable = inst.robot_can.tolist(), inst.human_can.tolist(), inst.startable.tolist()
     dh = inst.dh.tolist()
     p = cmh.CpModelProto()
-    variables, cons = p.variables, p.constraints
-    qv = {}
-    for k, i in enumerate(idx):
-        _var(variables, f"q{i}", 0, 1)
-        qv[i] = k
+    cons = p.constraints
+    qv = {i: k for k, i in enumerate(idx)}
+    z = len(idx)
+    ub = int(max(sum(ch[i] for i in idx), sum(cr[i] for i in idx) + load))
+    p.variables.extend([_var("q", i, 0, 1) for i in idx] + [_var("z", "", 0, ub)])
+    fix = []
     for i in idx:
         if not robot_can[i]:
-            _linear(cons, {qv[i]: 1}, pm.Q_HUMAN, pm.Q_HUMAN)
+            fix.append(_linear({qv[i]: 1}, pm.Q_HUMAN, pm.Q_HUMAN))
         if not human_can[i]:
-            _linear(cons, {qv[i]: 1}, pm.Q_ROBOT, pm.Q_ROBOT)
-    ub = int(max(sum(ch[i] for i in idx), sum(cr[i] for i in idx) + load))
-    z = len(idx)
-    _var(variables, "z", 0, ub)
+            fix.append(_linear({qv[i]: 1}, pm.Q_ROBOT, pm.Q_ROBOT))
+    if fix:
+        cons.extend(fix)
     t = {qv[i]: -ch[i] for i in idx}
     t[z] = 1
-    _linear(cons, t, 0, INT_MAX)
+    _add_linear(cons, t, 0, INT_MAX)
     t = {qv[i]: cr[i] for i in idx}
     t[z] = 1
-    _linear(cons, t, sum(cr[i] for i in idx) + load, INT_MAX)
+    _add_linear(cons, t, sum(cr[i] for i in idx) + load, INT_MAX)
     u = [i for i in idx if startable[i]]
     keep = inst.rules.keep_startable == "always" or not inst.corr.any()
     if u and keep:
-        _linear(cons, {qv[i]: 1 for i in u}, INT_MIN, len(u) - 1)
+        cons.append(_linear({qv[i]: 1 for i in u}, INT_MIN, len(u) - 1))
     for f in clauses:
-        c = cons.add()
-        c.bool_or.literals.extend([qv[i] if f[i] == pm.Q_ROBOT else -qv[i] - 1 for i in idx])
+        cons.add().bool_or.literals.extend([qv[i] if f[i] == pm.Q_ROBOT else -qv[i] - 1 for i in idx])
     weight = sum(dh[i] for i in idx) + 1
     t = {qv[i]: dh[i] for i in idx}
     t[z] = weight
@@ -164,8 +234,7 @@ def allocate(
     if status not in (_OPTIMAL, _FEASIBLE):
         return None, _STATUS_NAMES[status].lower()
     sol = r.solution
-    for i in idx:
-        q_out[i] = int(bool(sol[qv[i]]))
+    q_out[idx] = [int(bool(sol[qv[i]])) for i in idx]
     return q_out, pm.STATUS_OPTIMAL if status == _OPTIMAL else pm.STATUS_FEASIBLE
 
 
@@ -185,23 +254,21 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     release = inst.rules.release_on_selection
 
     p = cmh.CpModelProto()
-    variables, cons = p.variables, p.constraints
+    cons = p.constraints
     s, e, iv, se, ee, ive = {}, {}, {}, {}, {}, {}
-    n = 0
+    vs, cs = [], []  # variables and constraints, in cp_model's order
     for i in idx:
-        _var(variables, f"s{i}", 0, horizon)
-        _var(variables, f"e{i}", 0, horizon)
-        s[i], e[i] = n, n + 1
-        n += 2
-        _interval(cons, f"t{i}", s[i], dur[i], e[i])
-        iv[i] = len(cons) - 1
+        k = len(vs)
+        s[i], e[i] = k, k + 1
+        vs += (_var("s", i, 0, horizon), _var("e", i, 0, horizon))
+        iv[i] = len(cs)
+        cs.append(_interval(f"t{i}", k, dur[i], k + 1))
     for i in corr:
-        _var(variables, f"se{i}", 0, horizon)
-        _var(variables, f"ee{i}", 0, horizon)
-        se[i], ee[i] = n, n + 1
-        n += 2
-        _interval(cons, f"te{i}", se[i], dr[i], ee[i])
-        ive[i] = len(cons) - 1
+        k = len(vs)
+        se[i], ee[i] = k, k + 1
+        vs += (_var("se", i, 0, horizon), _var("ee", i, 0, horizon))
+        ive[i] = len(cs)
+        cs.append(_interval(f"te{i}", k, dr[i], k + 1))
 
     def ready(i):
         """Lower bounds of spot i's placement: ("var", index) or a constant (planner._schedule's ready)."""
@@ -218,46 +285,38 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     for i in idx:
         for b in ready(i):
             if isinstance(b, tuple):
-                _linear(cons, {s[i]: 1, b[1]: -1}, 0, INT_MAX)
+                cs.append(_linear({s[i]: 1, b[1]: -1}, 0, INT_MAX))
             else:
-                _linear(cons, {s[i]: 1}, b, INT_MAX)
+                cs.append(_linear({s[i]: 1}, b, INT_MAX))
 
     human_iv = [iv[i] for i in human]
     if busy_end > 0:
-        c = cons.add()
-        c.name = "busy"
-        bi = c.interval
-        bi.start.offset = 0  # present and empty, as cp_model writes a constant 0
-        bi.end.offset = busy_end
-        bi.size.offset = busy_end
-        human_iv.append(len(cons) - 1)
+        human_iv.append(len(cs))
+        cs.append(_piece(("busy", busy_end), lambda: _new_busy(busy_end)))
+    cons.extend(cs)
     cons.add().no_overlap.intervals.extend(human_iv)
     cons.add().no_overlap.intervals.extend([iv[i] for i in robot] + [ive[i] for i in corr])
 
     v = [("place", i) for i in robot if startable[i]] + [("correct", i) for i in corr]
     first = {}
     if v:
+        enf = []
         for kind, i in v:
-            _var(variables, f"b_{kind}{i}", 0, 1)
+            n = len(vs)
+            vs.append(_var(f"b_{kind}", i, 0, 1))
             first[(kind, i)] = n
-            _linear(cons, {s[i] if kind == "place" else se[i]: 1}, 0, 0, enforce=n)
-            n += 1
+            enf.append(_linear({s[i] if kind == "place" else se[i]: 1}, 0, 0, enforce=n))
+        cons.extend(enf)
         cons.add().exactly_one.literals.extend(list(first.values()))
 
-    mk = n
-    _var(variables, "makespan", busy_end, horizon)
+    mk = len(vs)
+    vs.append(_var("makespan", "", busy_end, horizon))
+    p.variables.extend(vs)
     lm = cons.add().lin_max
-    lm.target.vars.append(mk)
-    lm.target.coeffs.append(1)
-    x = lm.exprs.add()
-    if busy_end:
-        x.offset = busy_end
-    else:
-        x.offset = 0  # an empty expression, as cp_model writes the constant 0
-    for var in list(e.values()) + list(ee.values()):
-        x = lm.exprs.add()
-        x.vars.append(var)
-        x.coeffs.append(1)
+    tgt = lm.target
+    tgt.vars.append(mk)
+    tgt.coeffs.append(1)
+    lm.exprs.extend([_expr(None, busy_end)] + [_expr(x) for x in list(e.values()) + list(ee.values())])
     tie = {k: dr[k[1]] * len(v) + r for r, k in enumerate(v)}
     t = {b: tie[k] for k, b in first.items()}
     t[mk] = max(tie.values(), default=0) + 1
@@ -272,12 +331,12 @@ def schedule(inst: pm.Instance, q: np.ndarray, params: pm.SolveParams) -> Option
     r, status = solve(proto, params, pm.SCHEDULE_LINEARIZATION_LEVEL)
     if status not in (_OPTIMAL, _FEASIBLE):
         return None
-    sol = list(r.solution)
+    sol = r.solution  # read by index: one call a value (iterating it costs several)
 
     def values(vars_: dict) -> np.ndarray:
         out = np.full(task.N_SPOTS, -1, dtype=np.int64)
-        for i, k in vars_.items():
-            out[i] = sol[k]
+        if vars_:
+            out[list(vars_)] = [sol[k] for k in vars_.values()]
         return out
 
     sa = np.full(task.N_SPOTS, -1, dtype=np.int64)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from hrcsim.planning import planner as P
+from hrcsim.planning import proto
 from hrcsim.model import scenario as scenario_mod
 from hrcsim.model import task
 from hrcsim.config import PlannerConfig, RobotConfig, ScenarioConfig, SolverConfig
@@ -425,6 +426,12 @@ def test_first_robot_action_tie_break(scen):
 # --- no-good retries and the fallback ----------------------------------------------------
 
 
+def _inject_schedule(monkeypatch, fn):
+    """The planner's schedule solve on both build paths (solver.build) replaced by ``fn``."""
+    monkeypatch.setattr(P, "_schedule", fn)
+    monkeypatch.setattr(proto, "schedule", fn)
+
+
 def test_no_good_retry_after_injected_infeasibility(scen, monkeypatch):
     real = P._schedule
     seen = []
@@ -433,7 +440,7 @@ def test_no_good_retry_after_injected_infeasibility(scen, monkeypatch):
         seen.append(np.array(q))
         return None if len(seen) == 1 else real(inst, q, params)
 
-    monkeypatch.setattr(P, "_schedule", first_fails)
+    _inject_schedule(monkeypatch, first_fails)
     d = random_decision(np.random.default_rng(21), scen, n_left=12)
     plan = P.Planner(SolverConfig(cache=False)).plan(d)
     assert plan.retries == 1 and len(seen) == 2
@@ -444,7 +451,7 @@ def test_no_good_retry_after_injected_infeasibility(scen, monkeypatch):
 
 def test_fallback_when_every_schedule_fails(scen, monkeypatch):
     calls = []
-    monkeypatch.setattr(P, "_schedule", lambda inst, q, params: calls.append(q) or None)
+    _inject_schedule(monkeypatch, lambda inst, q, params: calls.append(q) or None)
     cfg = SolverConfig(cache=False, max_retries=3)
     rng = np.random.default_rng(22)
     for _ in range(10):
@@ -469,7 +476,7 @@ def test_fallback_when_every_schedule_fails(scen, monkeypatch):
 
 def test_fallback_when_allocations_run_out(scen, monkeypatch):
     """With a single admissible allocation and a failing schedule, the allocation itself runs out."""
-    monkeypatch.setattr(P, "_schedule", lambda inst, q, params: None)
+    _inject_schedule(monkeypatch, lambda inst, q, params: None)
     d = random_decision(np.random.default_rng(0), scen, n_left=0)
     state = d.state.copy()
     state[4] = task.INITIAL
@@ -565,24 +572,33 @@ def test_models_skip_the_pre_pep8_aliases_that_cpmodel_binds():
     assert s.solve(m) == cp_model.OPTIMAL and s.value(x) == 0
 
 
-def test_a_plan_the_wall_clock_cut_short_is_flagged_and_never_cached(scen, monkeypatch):
+@pytest.mark.parametrize("build", P.BUILDS)
+def test_a_plan_the_wall_clock_cut_short_is_flagged_and_never_cached(scen, monkeypatch, build):
     """A solve stopped by the wall-clock backstop (not the deterministic limit) depends on the machine's
     load: its plan says so and stays out of the plan cache and the schedule memo."""
     from ortools.sat.python import cp_model
 
     d = random_decision(np.random.default_rng(31), scen, n_left=12)
-    pl = P.Planner(SolverConfig())
-    real = cp_model.CpSolver.solve
+    pl = P.Planner(SolverConfig(build=build))
+    real, real_search = cp_model.CpSolver.solve, proto._search
 
     def loaded(self, model, *a, **k):  # the search ran, then the wall clock stopped it before any proof
         res = real(self, model, *a, **k)
         return cp_model.FEASIBLE if res == cp_model.OPTIMAL else res
 
+    def loaded_search(model, parameters):  # the same on the proto path
+        r = real_search(model, parameters)
+        if r.status == cp_model.OPTIMAL:
+            r.status = cp_model.FEASIBLE
+        return r
+
     monkeypatch.setattr(cp_model.CpSolver, "solve", loaded)
+    monkeypatch.setattr(proto, "_search", loaded_search)
     plan = pl.plan(d)
     assert plan.wall_limited and plan.status == P.STATUS_FEASIBLE
     assert not pl.cache and not pl.schedules
     monkeypatch.setattr(cp_model.CpSolver, "solve", real)
+    monkeypatch.setattr(proto, "_search", real_search)
     again = pl.plan(d)  # solved again, not taken from a cache
     assert not again.wall_limited and again.status == P.STATUS_OPTIMAL and pl.cache_hits == 0
     assert len(pl.cache) == 1 and pl.plan(d).solve_s == 0.0 and pl.cache_hits == 1
