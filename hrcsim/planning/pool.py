@@ -38,6 +38,10 @@ _WORKER_PLANNER = None
 CHUNKS_PER_PROCESS = 4  # several chunks per worker balance uneven solve times
 MAX_POOL_RESTARTS = 3  # then the remaining decisions are solved in the main process
 SHARED_MAX_PLANS = 400_000  # per store, about 250 bytes a plan; when full, the oldest half goes
+# Digests a pool remembers to tell a repeat (its cache hits), about 100 bytes each: when full, the
+# oldest half goes, so a run of a million humans keeps flat memory. Only the cache_hits count can
+# differ from an unbounded memory, and only in a run of more distinct decisions than this.
+SEEN_MAX = 1_000_000
 _SHARED: dict[tuple, dict[bytes, planner_mod.Plan]] = {}
 _EXECUTORS: dict[tuple, ProcessPoolExecutor] = {}  # worker pools of this process, by size and settings
 
@@ -143,7 +147,7 @@ class DecisionPool:
         self.n_procs = n if n > 0 else usable_cores()
         self.local = planner_mod.Planner(_no_cache(solver_cfg))
         self.cache = shared_plans(solver_cfg)  # digest of the canonical key -> plan
-        self.seen: set[bytes] = set()  # digests of this pool's decisions: its cache hits are repeats of these
+        self.seen: dict[bytes, None] = {}  # digests of this pool's decisions (oldest first): its hits repeat these
         self.hits = 0
         self.shared_hits = 0  # decisions first seen in this pool whose plan an earlier pool of the process solved
         self.solved = 0
@@ -209,7 +213,10 @@ class DecisionPool:
             if k in self.seen:
                 hit[i] = True
             else:
-                self.seen.add(k)
+                if len(self.seen) >= SEEN_MAX:
+                    for old in list(self.seen)[: SEEN_MAX // 2]:
+                        del self.seen[old]
+                self.seen[k] = None
                 self.shared_hits += k not in this_round
             p = fresh.pop(k, None)  # a fresh plan goes out once with its solve time, then as a hit
             if p is None:

@@ -75,7 +75,7 @@ def solve(proto: cmh.CpModelProto, params: pm.SolveParams, linearization_level: 
 # Pieces that recur across models (a variable with its name and domain, an interval, a precedence)
 # are made once and copied in with one ``extend`` per repeated field: each call into the proto
 # bindings costs about as much as a small constraint's worth of Python. Bounded; cleared when full.
-PIECES_MAX = 200_000
+PIECES_MAX = 50_000  # about 0.3 kB a piece
 _PIECES: dict[tuple, object] = {}
 
 

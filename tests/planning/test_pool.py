@@ -123,6 +123,20 @@ def test_a_full_plan_store_drops_its_older_half(monkeypatch):
     pool.clear_shared_plans()
 
 
+def test_a_full_memory_of_seen_decisions_drops_its_older_half(monkeypatch):
+    """Memory flat in N: the digests a pool keeps to tell repeats are bounded; plans do not change."""
+    pool.clear_shared_plans()
+    monkeypatch.setattr(pool, "SEEN_MAX", 8)
+    cfg = compose_cfg("solver.processes=1")
+    _, _, ds = _decisions(12, seed=4)
+    p = pool.DecisionPool(cfg.solver, cfg.planner, scenario.build(cfg.scenario, cfg.robot))
+    plans, hit = p.plan(ds)
+    assert len(p.seen) <= 8 and not hit.any()
+    again, hit = p.plan(ds[-4:])  # the newest are still known as repeats, with the same plans
+    assert hit.all() and _same(plans[-4:], again)
+    pool.clear_shared_plans()
+
+
 def test_pools_of_a_process_share_their_worker_processes():
     """A sweep's cells reuse one set of workers; a broken pool is replaced, not reused."""
     pool.shutdown_executors()
