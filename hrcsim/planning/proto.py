@@ -96,8 +96,15 @@ def _new_var(name: str, lo: int, hi: int):
 
 
 def _var(kind: str, i, lo: int, hi: int):
-    """The variable named kind + i with domain [lo, hi]."""
+    """The variable named kind + i with domain [lo, hi] (for domains that recur: booleans)."""
     return _piece(("v", kind, i, lo, hi), lambda: _new_var(f"{kind}{i}", lo, hi))
+
+
+def _add_var(variables, name: str, lo: int, hi: int) -> None:
+    """A variable written in place: its domain (a horizon, a cost bound) rarely repeats."""
+    v = variables.add()
+    v.name = name
+    v.domain.extend((lo, hi))
 
 
 def _new_linear(vars_: tuple, coeffs: tuple, lo: int, hi: int, enforce: Optional[int]):
@@ -139,8 +146,9 @@ def _new_interval(name: str, start: int, size: int, end: int):
     return c
 
 
-def _interval(name: str, start: int, size: int, end: int):
-    return _piece(("i", name, start, size, end), lambda: _new_interval(name, start, size, end))
+def _interval(prefix: str, i: int, start: int, size: int, end: int):
+    """The interval named prefix + i."""
+    return _piece(("i", prefix, i, start, size, end), lambda: _new_interval(f"{prefix}{i}", start, size, end))
 
 
 def _new_busy(busy_end: int):
@@ -186,7 +194,8 @@ def allocation_proto(inst: pm.Instance, scale: int, idx: list, clauses: list):
     qv = {i: k for k, i in enumerate(idx)}
     z = len(idx)
     ub = int(max(sum(ch[i] for i in idx), sum(cr[i] for i in idx) + load))
-    p.variables.extend([_var("q", i, 0, 1) for i in idx] + [_var("z", "", 0, ub)])
+    p.variables.extend([_var("q", i, 0, 1) for i in idx])
+    _add_var(p.variables, "z", 0, ub)
     fix = []
     for i in idx:
         if not robot_can[i]:
@@ -254,21 +263,25 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     release = inst.rules.release_on_selection
 
     p = cmh.CpModelProto()
-    cons = p.constraints
+    cons, variables = p.constraints, p.variables
     s, e, iv, se, ee, ive = {}, {}, {}, {}, {}, {}
-    vs, cs = [], []  # variables and constraints, in cp_model's order
+    cs = []  # constraints, in cp_model's order
+    k = 0
     for i in idx:
-        k = len(vs)
         s[i], e[i] = k, k + 1
-        vs += (_var("s", i, 0, horizon), _var("e", i, 0, horizon))
+        _add_var(variables, f"s{i}", 0, horizon)
+        _add_var(variables, f"e{i}", 0, horizon)
         iv[i] = len(cs)
-        cs.append(_interval(f"t{i}", k, dur[i], k + 1))
+        cs.append(_interval("t", i, k, dur[i], k + 1))
+        k += 2
     for i in corr:
-        k = len(vs)
         se[i], ee[i] = k, k + 1
-        vs += (_var("se", i, 0, horizon), _var("ee", i, 0, horizon))
+        _add_var(variables, f"se{i}", 0, horizon)
+        _add_var(variables, f"ee{i}", 0, horizon)
         ive[i] = len(cs)
-        cs.append(_interval(f"te{i}", k, dr[i], k + 1))
+        cs.append(_interval("te", i, k, dr[i], k + 1))
+        k += 2
+    vs = []  # the variables after these, in cp_model's order
 
     def ready(i):
         """Lower bounds of spot i's placement: ("var", index) or a constant (planner._schedule's ready)."""
@@ -302,16 +315,16 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     if v:
         enf = []
         for kind, i in v:
-            n = len(vs)
+            n = k + len(vs)
             vs.append(_var(f"b_{kind}", i, 0, 1))
             first[(kind, i)] = n
             enf.append(_linear({s[i] if kind == "place" else se[i]: 1}, 0, 0, enforce=n))
         cons.extend(enf)
         cons.add().exactly_one.literals.extend(list(first.values()))
 
-    mk = len(vs)
-    vs.append(_var("makespan", "", busy_end, horizon))
-    p.variables.extend(vs)
+    mk = k + len(vs)
+    variables.extend(vs)
+    _add_var(variables, "makespan", busy_end, horizon)
     lm = cons.add().lin_max
     tgt = lm.target
     tgt.vars.append(mk)
