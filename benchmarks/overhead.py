@@ -90,27 +90,30 @@ def timed(clock: Clock = CLOCK):
     from hrcsim.planning import planner as pm
     from hrcsim.planning import proto
 
+    import threading
+
+    marks: dict[int, float] = {}  # per thread: planning threads (solver.threads) build and solve side by side
     model, solver = pm._Model, cp_model.CpSolver
     own_init = "__init__" in vars(model)
     orig_init, orig_solve = model.__init__, solver.solve
     orig_pa, orig_ps, orig_psolve = proto.allocation_proto, proto.schedule_proto, proto.solve
 
     def init(self, *a, **k):
-        clock.mark = time.perf_counter()
+        marks[threading.get_ident()] = time.perf_counter()
         orig_init(self, *a, **k)
 
     def marked(build):
         def f(*a, **k):
-            clock.mark = time.perf_counter()
+            marks[threading.get_ident()] = time.perf_counter()
             return build(*a, **k)
         return f
 
     def timed_solve(run):
         def f(*a, **k):
             t0 = time.perf_counter()
-            if clock.mark is not None:
-                clock.build_s += t0 - clock.mark
-                clock.mark = None
+            mark = marks.pop(threading.get_ident(), None)
+            if mark is not None:
+                clock.build_s += t0 - mark
             try:
                 return run(*a, **k)
             finally:

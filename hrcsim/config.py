@@ -603,6 +603,8 @@ class SolverConfig:
     cost_scale: int = param(100, Int(1), "costs and durations are integers in units of 1/cost_scale s")
     max_retries: int = param(5, Int(0), "no-good re-allocations before the greedy fallback")
     processes: int = param(0, Int(0), "worker processes for a batch of decisions; 0 = one per core")
+    threads: bool = param(False, BOOL, "plan a batch in that many threads of this process instead of worker "
+                          "processes (CP-SAT releases the GIL while it searches); the same plans")
     min_batch_for_pool: int = param(64, Int(0), "fewer pending decisions than this are solved in-process")
     cache: bool = param(True, BOOL, "reuse the plan of a decision seen before (exact)")
     build: str = param("proto", OneOf(("proto", "reference")),

@@ -47,7 +47,7 @@ NAMED = {
     "human.drift", "human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error",
 }
 # Keys that only say where and how the sweep runs: never part of a cell name.
-NOT_NAMED = {"out", "quiet", "overwrite", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool", "solver.build"}
+NOT_NAMED = {"out", "quiet", "overwrite", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool", "solver.build", "solver.threads"}
 SWEEP_JSON = "sweep.json"
 
 

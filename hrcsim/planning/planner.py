@@ -37,6 +37,7 @@ the schedule memo, so a loaded machine cannot hand it to later decisions or cell
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, replace
 from typing import Iterable, Optional, Sequence
@@ -323,12 +324,24 @@ def _solver(params: SolveParams, linearization_level: Optional[int] = None) -> c
     return s
 
 
-_WALL_STOPS = [0]  # solves of this process that the wall clock stopped (read by Planner around each decision)
+class _WallStops(threading.local):
+    """Solves of this thread that the wall clock stopped (read by Planner around each decision; per
+    thread, so that planning threads (solver.threads) do not flag each other's plans)."""
+
+    n = 0
+
+
+_WALL_STOPS = _WallStops()
+
+
+def count_wall_stop() -> None:
+    _WALL_STOPS.n += 1
+
 
 
 def wall_stops() -> int:
-    """How many CP-SAT solves of this process the wall-clock backstop has stopped so far."""
-    return _WALL_STOPS[0]
+    """How many CP-SAT solves of this thread the wall-clock backstop has stopped so far."""
+    return _WALL_STOPS.n
 
 
 def stopped_by_wall(solver: cp_model.CpSolver, res: int, params: SolveParams) -> bool:
@@ -343,7 +356,7 @@ def _run(solver: cp_model.CpSolver, m: cp_model.CpModel, params: SolveParams) ->
     """``solver.solve(m)``, counting a stop by the wall clock (``wall_stops``)."""
     res = solver.solve(m)
     if stopped_by_wall(solver, res, params):
-        _WALL_STOPS[0] += 1
+        count_wall_stop()
     return res
 
 
@@ -524,6 +537,12 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     )
 
 
+# The build paths of the two models (solver.build): name -> () -> (allocate, schedule), resolved at
+# each call. "reference" is this module's; hrcsim.planning.proto adds "proto" when it is imported,
+# which the package's __init__ does (so proto may import this module without a cycle).
+MODEL_BUILDS = {"reference": lambda: (_allocate, _schedule)}
+
+
 def schedule(
     d: Decision,
     q: np.ndarray,
@@ -664,11 +683,7 @@ class Planner:
 
     def _models(self):
         """(allocate, schedule) of this planner's build path, looked up at each call."""
-        if self.build == "proto":
-            from hrcsim.planning import proto
-
-            return proto.allocate, proto.schedule
-        return _allocate, _schedule
+        return MODEL_BUILDS[self.build]()
 
     def plan(self, d: Decision) -> Plan:
         """The plan for one decision (from the cache when the same instance was seen)."""

@@ -24,7 +24,8 @@ from __future__ import annotations
 import atexit
 import hashlib
 import os
-from concurrent.futures import ProcessPoolExecutor
+import threading
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
@@ -44,6 +45,8 @@ SHARED_MAX_PLANS = 400_000  # per store, about 250 bytes a plan; when full, the 
 SEEN_MAX = 1_000_000
 _SHARED: dict[tuple, dict[bytes, planner_mod.Plan]] = {}
 _EXECUTORS: dict[tuple, ProcessPoolExecutor] = {}  # worker pools of this process, by size and settings
+_THREAD_POOLS: dict[tuple, ThreadPoolExecutor] = {}  # planning threads (solver.threads), by size and settings
+_THREAD_PLANNERS = threading.local()  # each planning thread's planners, by settings
 
 
 def plan_settings(solver_cfg) -> tuple:
@@ -95,10 +98,38 @@ def drop_executor(n_procs: int, solver_cfg) -> None:
 
 
 def shutdown_executors() -> None:
-    """Stop every worker pool of this process (at exit; tests call it too)."""
+    """Stop every worker pool and planning thread pool of this process (at exit; tests call it too)."""
     while _EXECUTORS:
         _, ex = _EXECUTORS.popitem()
         ex.shutdown(wait=True, cancel_futures=True)
+    while _THREAD_POOLS:
+        _, ex = _THREAD_POOLS.popitem()
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def shared_threads(n_threads: int, solver_cfg) -> ThreadPoolExecutor:
+    """This process's planning threads for these settings (``solver.threads``), started on first use.
+
+    CP-SAT releases the GIL while it searches, so one thread's search runs beside another's model
+    building: no process to spawn, nothing pickled. Each thread plans with its own ``Planner`` (and
+    schedule memo), as each worker process does; a plan depends on its decision alone.
+    """
+    key = _executor_key(n_threads, solver_cfg)
+    ex = _THREAD_POOLS.get(key)
+    if ex is None:
+        ex = _THREAD_POOLS[key] = ThreadPoolExecutor(max_workers=n_threads, thread_name_prefix="hrcsim-plan")
+    return ex
+
+
+def _thread_solve(key: tuple, solver_cfg, ds):
+    """Plan a chunk in this planning thread, with the thread's own planner for these settings."""
+    planners = getattr(_THREAD_PLANNERS, "by_key", None)
+    if planners is None:
+        planners = _THREAD_PLANNERS.by_key = {}
+    p = planners.get(key)
+    if p is None:
+        p = planners[key] = planner_mod.Planner(_no_cache(solver_cfg))
+    return [p.plan(d) for d in ds]
 
 
 atexit.register(shutdown_executors)
@@ -145,6 +176,7 @@ class DecisionPool:
         self.min_batch = int(solver_cfg.min_batch_for_pool)
         n = int(solver_cfg.processes)
         self.n_procs = n if n > 0 else usable_cores()
+        self.threads = bool(getattr(solver_cfg, "threads", False))  # plan in threads, not worker processes
         self.local = planner_mod.Planner(_no_cache(solver_cfg))
         self.cache = shared_plans(solver_cfg)  # digest of the canonical key -> plan
         self.seen: dict[bytes, None] = {}  # digests of this pool's decisions (oldest first): its hits repeat these
@@ -253,6 +285,11 @@ class DecisionPool:
         if len(ds) < self.min_batch or self.n_procs <= 1:
             return [self.local.plan(d) for d in ds]
         chunks = [c for c in np.array_split(np.arange(len(ds)), self.n_procs * CHUNKS_PER_PROCESS) if len(c)]
+        if self.threads:
+            ex = shared_threads(self.n_procs, self.solver_cfg)
+            key = _executor_key(self.n_procs, self.solver_cfg)
+            futs = [ex.submit(_thread_solve, key, self.solver_cfg, [ds[i] for i in c]) for c in chunks]
+            return [p for f in futs for p in f.result()]
         done: dict[int, list] = {}
         for _ in range(MAX_POOL_RESTARTS + 1):
             try:

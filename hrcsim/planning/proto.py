@@ -68,7 +68,7 @@ def solve(proto: cmh.CpModelProto, params: pm.SolveParams, linearization_level: 
     if status in (_FEASIBLE, _UNKNOWN) and not (
         params.deterministic_limit > 0 and r.deterministic_time >= params.deterministic_limit
     ):
-        pm._WALL_STOPS[0] += 1  # the rule of planner.stopped_by_wall
+        pm.count_wall_stop()  # the rule of planner.stopped_by_wall
     return r, status
 
 
@@ -123,6 +123,17 @@ def _linear(terms: dict, lo: int, hi: int, enforce: Optional[int] = None):
     ks = tuple(sorted(k for k, v in terms.items() if v))
     cs = tuple(terms[k] for k in ks)
     return _piece(("l", ks, cs, lo, hi, enforce), lambda: _new_linear(ks, cs, lo, hi, enforce))
+
+
+def _precedence(a: int, b: int):
+    """var a >= var b (a != b), as ``_linear({a: 1, b: -1}, 0, INT_MAX)`` gives it, without building the terms."""
+    key = ("p", a, b)
+    x = _PIECES.get(key)
+    if x is None:
+        x = _linear({a: 1, b: -1}, 0, INT_MAX)
+        if len(_PIECES) < PIECES_MAX:
+            _PIECES[key] = x
+    return x
 
 
 def _add_linear(cons, terms: dict, lo: int, hi: int) -> None:
@@ -298,7 +309,7 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     for i in idx:
         for b in ready(i):
             if isinstance(b, tuple):
-                cs.append(_linear({s[i]: 1, b[1]: -1}, 0, INT_MAX))
+                cs.append(_precedence(s[i], b[1]))
             else:
                 cs.append(_linear({s[i]: 1}, b, INT_MAX))
 
@@ -329,7 +340,10 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     tgt = lm.target
     tgt.vars.append(mk)
     tgt.coeffs.append(1)
-    lm.exprs.extend([_expr(None, busy_end)] + [_expr(x) for x in list(e.values()) + list(ee.values())])
+    exprs = [_expr(None, busy_end)]
+    exprs += [_expr(x) for x in e.values()]
+    exprs += [_expr(x) for x in ee.values()]
+    lm.exprs.extend(exprs)
     tie = {k: dr[k[1]] * len(v) + r for r, k in enumerate(v)}
     t = {b: tie[k] for k, b in first.items()}
     t[mk] = max(tie.values(), default=0) + 1
@@ -377,3 +391,6 @@ def schedule(inst: pm.Instance, q: np.ndarray, params: pm.SolveParams) -> Option
         busy_end=inst.busy_end,
         first_robot=chosen[0] if chosen else (),
     )
+
+
+pm.MODEL_BUILDS["proto"] = lambda: (allocate, schedule)

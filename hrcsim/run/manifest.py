@@ -38,7 +38,7 @@ NAME = "manifest.json"
 # Keys that do not change what a cell computes (episode i always uses stream
 # fold_in(seed, i); batches and worker processes do not change a result).
 EXECUTION_KEYS = ("out", "quiet", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool",
-                  "solver.build", "render", "overwrite")
+                  "solver.build", "solver.threads", "render", "overwrite")
 ENV_PACKAGES = ("jax", "jaxlib", "numpy", "ortools")
 # hrcsim modules of the output layer (paths relative to the package, or folder prefixes):
 # they cannot change a cell's numbers.

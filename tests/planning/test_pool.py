@@ -52,6 +52,26 @@ def test_processes_give_the_same_plans_as_in_process_and_cache_dedupes():
     assert hit[40:].all() and p.solved == len({planner.cache_key(d, p.scale) for d in ds})
 
 
+def test_planning_threads_give_the_same_plans_as_in_process():
+    """solver.threads: the chunks are planned in threads of this process, one planner each."""
+    import threading
+
+    pool.clear_shared_plans()
+    cfg, _, ds = _decisions(40, seed=6)
+    local = [planner.Planner(cfg.solver).plan(d) for d in ds]
+    threaded = compose_cfg("solver.processes=2", "solver.min_batch_for_pool=1", "solver.threads=true")
+    p = pool.DecisionPool(threaded.solver, threaded.planner, scenario.build(threaded.scenario, threaded.robot))
+    processes = dict(pool._EXECUTORS)
+    plans, hit = p.plan(ds + ds[:5])
+    assert _same(plans[:40], local) and hit[40:].all() and not hit[:40].any()
+    assert not any(x.wall_limited for x in plans)
+    assert pool._EXECUTORS == processes and len(pool._THREAD_POOLS) == 1  # threads, no worker process
+    assert any(t.name.startswith("hrcsim-plan") for t in threading.enumerate())
+    pool.shutdown_executors()
+    assert not pool._THREAD_POOLS
+    pool.clear_shared_plans()
+
+
 def test_a_dead_worker_is_replaced_and_its_decisions_resolved(tmp_path):
     cfg, p, ds = _decisions(24, seed=1)
     local = [planner.Planner(cfg.solver).plan(d) for d in ds]

@@ -2,7 +2,8 @@
 
 ``solver.build=proto`` (the default) and ``solver.build=reference`` must give
 byte-identical models for every decision and byte-identical episode tables
-for whole runs of both worlds (issue 16, target 4).
+for whole runs of both worlds (issue 16, target 4), the fast path planning in
+threads (``solver.threads``) against the reference in one process.
 """
 
 from __future__ import annotations
@@ -127,7 +128,10 @@ def test_episode_tables_are_byte_equal_on_both_build_paths(tmp_path, scenario):
     files = {}
     for build in pm.BUILDS:
         for planner in ("adaptive", "nonadaptive_e035"):
-            cfg = compose_cfg(f"scenario={scenario}", f"planner={planner}", "solver.processes=1",
+            # The fast path in planning threads (as solver.threads=true runs it), the reference in-process.
+            execution = ("solver.processes=2", "solver.threads=true", "solver.min_batch_for_pool=1") \
+                if build == "proto" else ("solver.processes=1",)
+            cfg = compose_cfg(f"scenario={scenario}", f"planner={planner}", *execution,
                               f"solver.build={build}", "human.p_follow=0.6", "human.p_error=0.8", "seed=3")
             cells = [population.cell_from_config(cfg.human, cfg.planner)]
             pool.clear_shared_plans()  # each path solves every plan itself
