@@ -290,6 +290,7 @@ def through_pool(cfg, cells, per_cell, build: str = "proto") -> dict:
     return {
         "episodes": len(r.episodes),
         "processes": int(p.n_procs),
+        "threads": bool(getattr(p, "threads", False)),  # solver.threads: the workers are threads of this process
         "decisions": int(t.decisions),
         "solved": int(p.solved),
         "cache_hits": int(p.hits),
@@ -341,7 +342,8 @@ def report(doc: dict) -> str:
         s, q = r["split"], r["planning_split"]
         prof = ", ".join(f"{k} {v:.2f}" for k, v in r["profile_ms_per_solved"].items())
         lines.append(
-            f"pool [{b}]: {r['episodes']} episodes, {r['processes']} process(es), {r['solved']} solved of {r['decisions']}; "
+            f"pool [{b}]: {r['episodes']} episodes, {r['processes']} {'thread' if r.get('threads') else 'process'}(s), "
+            f"{r['solved']} solved of {r['decisions']}; "
             f"planning {r['planning_ms_per_solved']:.2f} ms wall per solved decision "
             f"({100 * q['solver_dispatch']:.0f} % in the solver dispatch), Planner.plan {r['planner_ms_per_solved']:.2f} ms, "
             f"solve() {r['solve_ms_per_solved']:.2f} ms; overhead ratio {r['overhead_ratio']:.2f}, "
