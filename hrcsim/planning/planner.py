@@ -37,6 +37,7 @@ the schedule memo, so a loaded machine cannot hand it to later decisions or cell
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, replace
 from typing import Iterable, Optional, Sequence
@@ -82,6 +83,7 @@ class _Model(cp_model.CpModel):
     def _add_pre_pep8_methods(self) -> None:
         pass
 _REDO_STATES = (task.INITIAL, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT)
+_REDO = np.isin(np.arange(len(task.STATE_NAMES)), _REDO_STATES)  # by state code: np.isin is slow on 20 spots
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,7 @@ KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
+BUILDS = ("proto", "reference")  # solver.build: how the CP-SAT models are written (the same models either way)
 
 
 @dataclass(frozen=True)
@@ -273,7 +276,7 @@ def prepare(d: Decision, scale: int) -> Instance:
     # In the human's hand: it is placing a block there (not removing a wrong one).
     in_hand = np.array([p >= 0 and bool(human_busy[p]) and st[p] != task.MISPLACED for p in _PRED])
     # The 2022 world's precedence: a taken predecessor already releases the spot, for the robot too.
-    startable = in_i & robot_can & np.isin(st, _REDO_STATES) & (pred_ready | (in_hand & rules.release_on_selection))
+    startable = in_i & robot_can & _REDO[st] & (pred_ready | (in_hand & rules.release_on_selection))
     pred_taken = in_hand & (rules.preassign or rules.release_on_selection)
     busy_end = int(np.rint(max(0.0, float(d.human_remaining)) * scale))
     if human_busy.any():
@@ -321,12 +324,24 @@ def _solver(params: SolveParams, linearization_level: Optional[int] = None) -> c
     return s
 
 
-_WALL_STOPS = [0]  # solves of this process that the wall clock stopped (read by Planner around each decision)
+class _WallStops(threading.local):
+    """Solves of this thread that the wall clock stopped (read by Planner around each decision; per
+    thread, so that planning threads (solver.threads) do not flag each other's plans)."""
+
+    n = 0
+
+
+_WALL_STOPS = _WallStops()
+
+
+def count_wall_stop() -> None:
+    _WALL_STOPS.n += 1
+
 
 
 def wall_stops() -> int:
-    """How many CP-SAT solves of this process the wall-clock backstop has stopped so far."""
-    return _WALL_STOPS[0]
+    """How many CP-SAT solves of this thread the wall-clock backstop has stopped so far."""
+    return _WALL_STOPS.n
 
 
 def stopped_by_wall(solver: cp_model.CpSolver, res: int, params: SolveParams) -> bool:
@@ -341,7 +356,7 @@ def _run(solver: cp_model.CpSolver, m: cp_model.CpModel, params: SolveParams) ->
     """``solver.solve(m)``, counting a stop by the wall clock (``wall_stops``)."""
     res = solver.solve(m)
     if stopped_by_wall(solver, res, params):
-        _WALL_STOPS[0] += 1
+        count_wall_stop()
     return res
 
 
@@ -522,6 +537,12 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     )
 
 
+# The build paths of the two models (solver.build): name -> () -> (allocate, schedule), resolved at
+# each call. "reference" is this module's; hrcsim.planning.proto adds "proto" when it is imported,
+# which the package's __init__ does (so proto may import this module without a cycle).
+MODEL_BUILDS = {"reference": lambda: (_allocate, _schedule)}
+
+
 def schedule(
     d: Decision,
     q: np.ndarray,
@@ -538,7 +559,7 @@ def schedule(
 def feasible_now(inst: Instance) -> np.ndarray:
     """(20,) bool: spots that may be assigned now: chain predecessor in place (or, with
     pre-assignment, in the human's hand), no wrong block."""
-    return inst.in_i & np.isin(inst.state, _REDO_STATES) & (inst.pred_ready | inst.pred_taken)
+    return inst.in_i & _REDO[inst.state] & (inst.pred_ready | inst.pred_taken)
 
 
 def _place_action(inst: Instance, i: int) -> int:
@@ -654,6 +675,15 @@ class Planner:
         self.schedules: dict[bytes, Optional[Schedule]] = {}
         self.schedule_memo = bool(getattr(solver_cfg, "schedule_memo", True))
         self.schedule_hits = 0
+        # How the two models are built (solver.build): "proto" writes the CpModelProto directly
+        # (hrcsim.planning.proto, the same models), "reference" goes through cp_model's modelling layer.
+        self.build = str(getattr(solver_cfg, "build", "proto"))
+        if self.build not in BUILDS:
+            raise ValueError(f"solver.build={self.build!r}: allowed: {list(BUILDS)}")
+
+    def _models(self):
+        """(allocate, schedule) of this planner's build path, looked up at each call."""
+        return MODEL_BUILDS[self.build]()
 
     def plan(self, d: Decision) -> Plan:
         """The plan for one decision (from the cache when the same instance was seen)."""
@@ -680,7 +710,7 @@ class Planner:
         forbidden: list[np.ndarray] = []
         retries = 0
         while True:
-            q, alloc_status = _allocate(inst, self.scale, forbidden, self.params)
+            q, alloc_status = self._models()[0](inst, self.scale, forbidden, self.params)
             self.solves += 1
             if q is None:
                 return _fallback_plan(inst, retries)
@@ -698,7 +728,7 @@ class Planner:
             self.schedule_hits += 1
             return self.schedules[key]
         stops = wall_stops()
-        sch = _schedule(inst, q, self.params)
+        sch = self._models()[1](inst, q, self.params)
         self.solves += 1
         if key is None or wall_stops() != stops:  # a schedule the wall clock cut short is not memoised
             return sch
