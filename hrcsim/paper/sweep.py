@@ -16,8 +16,9 @@ A list is swept; a scalar is one value; a string may use Hydra's own sweep
 syntax (``"0.1,0.4"``, ``"range(0,5)"``). Command-line overrides win over the
 file and may sweep too (``seed=0,1``). Each grid is one Hydra multirun of
 ``hrcsim run``'s task, so the cells go through Hydra's launcher (basic by
-default; ``hydra/launcher=local`` for local joblib processes; ``slurm`` and
-``ray_cluster`` where those plugins are installed, see ``docs/study.md``).
+default; ``hydra/launcher=local`` for local joblib processes; ``ray_cluster``,
+``slurm`` and ``submitit_local`` with the ``[ray]`` / ``[slurm]`` extras, see
+``docs/study.md``).
 
 ``out=DIR`` is the sweep folder (default ``results/sweeps/<file>_n<N>``). Each
 cell gets a readable folder, ``pf0.3_pe0.4_adaptive`` plus a part for every
@@ -334,8 +335,8 @@ def check_jobs(jobs: list[list[str]], varying: list[str] | None = None) -> list[
             except (HydraException, OmegaConfBaseException) as exc:
                 msg = str(validate.from_hydra(exc, hydra_ov))
                 if "hydra/launcher" in msg:
-                    msg += ("\n(the slurm and ray_cluster launchers need their Hydra plugins: "
-                            "pip install hydra-submitit-launcher / hydra-ray-launcher; see docs/study.md)")
+                    msg += ("\n(the slurm, submitit_local and ray_cluster launchers need their Hydra plugins: "
+                            "pip install .[slurm] / .[ray]; see docs/study.md)")
                 raise SweepError(f"invalid Hydra override: {msg}") from None
         for job in jobs:
             task_ov = [o for o in job if not _is_hydra(o)]
