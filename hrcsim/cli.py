@@ -7,6 +7,7 @@
     hrcsim sweep FILE [overrides]      the cells of a sweep file (sweeps/*.yaml), resumable
     hrcsim report DIR                  tables, findings and figures of a sweep folder
     hrcsim render [overrides]    one episode: Gantt chart, beliefs, room pictures (frames/*.png, room.gif)
+    hrcsim merge out=DIR SHARD_DIR...  the shards of one cell (hrcsim run shard=i/k) as the whole cell's folder
 
 ``run``, ``study`` and ``render`` are Hydra applications (``-m``, ``--cfg`` work as usual;
 ``--help`` lists every key from the schema); their config, and that of every cell of a
@@ -46,7 +47,14 @@ REPORT_USAGE = """usage: hrcsim report DIR [--out OUT] [--no-figures]
 """
 
 
-FORCE_COMMANDS = ("run", "study", "render", "sweep", "replay")  # the commands that write an out= folder
+MERGE_USAGE = """usage: hrcsim merge out=DIR SHARD_DIR... [--force]
+
+  out=DIR     the folder of the whole cell (what hrcsim run without shard= writes)
+  SHARD_DIR   the out= folders of hrcsim run ... shard=0/k, ..., shard=k-1/k (all k, any order)
+  --force     replace DIR if it holds the results of another config (overwrite=true)
+"""
+
+FORCE_COMMANDS = ("run", "study", "render", "sweep", "replay", "merge")  # the commands that write an out= folder
 
 
 def _force(sub: str, args: list[str]) -> list[str]:
@@ -170,7 +178,32 @@ def cmd_report(args: list[str]) -> int:
     return 0
 
 
-COMMANDS = {"offline": cmd_offline, "replay": cmd_replay, "sweep": cmd_sweep, "report": cmd_report}
+def cmd_merge(args: list[str]) -> int:
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(MERGE_USAGE, file=sys.stdout if args else sys.stderr)
+        return 0 if args else EXIT_USER_ERROR
+    out, overwrite, folders = None, False, []
+    for a in args:
+        if a.startswith("out="):
+            out = a.split("=", 1)[1]
+        elif a in ("overwrite=true", "overwrite=True"):
+            overwrite = True
+        elif a.startswith("-") or "=" in a:
+            _fail(f"merge: unknown argument {a!r}\n{MERGE_USAGE}")
+        else:
+            folders.append(a)
+    if not out:
+        _fail(f"merge: out=DIR is needed (the folder of the whole cell)\n{MERGE_USAGE}")
+    if not folders:
+        _fail(f"merge: the shard folders are needed\n{MERGE_USAGE}")
+    from hrcsim.app import merge
+
+    _guarded(merge.run_merge, out, folders, overwrite)
+    return 0
+
+
+COMMANDS = {"offline": cmd_offline, "replay": cmd_replay, "sweep": cmd_sweep, "report": cmd_report,
+            "merge": cmd_merge}
 HYDRA_APPS = {"run": task_run, "study": task_study, "render": task_render}
 
 

@@ -207,6 +207,43 @@ class Matches(Leaf):
         return self.refused
 
 
+SHARD_RE = r"(0|[1-9][0-9]*)/([1-9][0-9]*)"
+
+
+def shard_span(shard: Optional[str], n: int) -> tuple[int, int]:
+    """Episodes ``[lo, hi)`` of shard ``"i/k"`` of a cell of ``n`` episodes (all of them for ``None``).
+
+    The k parts are contiguous and as equal as can be (``lo = i * n // k``), so that shards
+    0..k-1 in order are the episodes of the whole cell, each with its own PRNG stream."""
+    if shard is None:
+        return 0, n
+    i, k = (int(x) for x in re.fullmatch(SHARD_RE, shard).groups())
+    return i * n // k, (i + 1) * n // k
+
+
+@dataclass(frozen=True)
+class ShardOf(Leaf):
+    """``"i/k"``: the i-th of k parts of a cell's episodes, 0 <= i < k <= n_humans, cells only."""
+
+    def why(self, v, root=None):
+        m = re.fullmatch(SHARD_RE, v) if isinstance(v, str) else None
+        if m is None or int(m.group(1)) >= int(m.group(2)):
+            return f"allowed: {self.describe()}"
+        k = int(m.group(2))
+        n = _lookup(root, "n_humans") if root is not None else None
+        if isinstance(n, int) and not isinstance(n, bool) and k > n:
+            return f"{k} shards of n_humans={n} episodes would leave some empty; allowed: {self.describe()}"
+        if root is not None and _lookup(root, "population.kind") == "study":
+            return "population=study runs every pattern's humans in one process; shards are for population=cell"
+        return None
+
+    def describe(self):
+        return "i/k with integers 0 <= i < k <= n_humans (shard=0/4 is the first of 4 parts of the episodes)"
+
+    def bad(self):
+        return ("4/4", "1of4", "0/0", "-1/2")
+
+
 @dataclass(frozen=True)
 class PathTo(Leaf):
     """A path to a file or a folder (``kind``); ``""`` where ``empty`` says what it means instead."""
@@ -704,6 +741,10 @@ class RunConfig:
                                         "each batch over)", ("two", "0")),
                          "JAX devices each batch is split over (docs/performance.md)")
     episode_index: int = param(0, Int(0, UINT32_MAX), "the episode hrcsim render shows (its PRNG stream)")
+    # A cell too large for one worker runs as k shards (hrcsim run shard=i/k, one per worker) whose
+    # folders ``hrcsim merge`` joins into the folder the unsharded run would write (docs/study.md).
+    shard: Optional[str] = param(None, Maybe(ShardOf(), "the whole cell"),
+                                 "run only part i of k of the cell's episodes (merge with hrcsim merge)")
     out: Optional[str] = param(None, Maybe(PathTo("folder", exists=False), "Hydra's run folder"),
                                "the folder the results are written to")
     quiet: bool = param(False, BOOL, "no progress lines")

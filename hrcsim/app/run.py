@@ -11,6 +11,7 @@ from pathlib import Path
 from hrcsim import stats
 from hrcsim.app import output
 from hrcsim.app.configs import prepare
+from hrcsim.config import shard_span
 from hrcsim.model import task
 from hrcsim.run import health, manifest, population, results, simulate
 
@@ -65,10 +66,17 @@ def job_overrides() -> list[str]:
     return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
 
 
-def simulate_to(obj, cells, n, out: Path):
-    """``simulate`` streaming its records to ``out``."""
+def simulate_to(obj, cells, n, out: Path, table=None):
+    """``simulate`` streaming its records to ``out`` (``table``: only these episodes)."""
     out.mkdir(parents=True, exist_ok=True)
-    return simulate.simulate(obj, cells, n, progress=None if obj.quiet else progress, stream=out)
+    return simulate.simulate(obj, cells, n, progress=None if obj.quiet else progress, stream=out, table=table)
+
+
+def shard_record(obj) -> dict:
+    """The manifest's ``shard`` entry of a sharded cell: which part, which episodes (``config.shard_span``)."""
+    lo, hi = shard_span(obj.shard, obj.n_humans)
+    i, k = (int(x) for x in obj.shard.split("/"))
+    return {"i": i, "k": k, "lo": lo, "hi": hi}
 
 
 def folder_label(obj, folder: Path) -> str:
@@ -124,7 +132,14 @@ def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
         f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
         f"pattern={obj.scenario.pattern} dynamics={obj.dynamics.name} N={obj.n_humans} seed={obj.seed}"
     )
-    r = simulate_to(obj, [cell], obj.n_humans, out)
+    table, extra = None, {}
+    if obj.shard is not None:  # part of the cell: these episodes of the whole cell's table
+        part = shard_record(obj)
+        extra = {manifest.SHARD_KEY: part}
+        table = population.rows(population.episodes([cell], obj.n_humans), part["lo"], part["hi"])
+        print(f"  shard {obj.shard}: episodes {part['lo']} to {part['hi'] - 1} of {obj.n_humans} "
+              f"(hrcsim merge joins the {part['k']} shards)")
+    r = simulate_to(obj, [cell], obj.n_humans, out, table)
     df = r.episodes
     for metric in SUMMARY_METRICS:
         print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
@@ -140,7 +155,8 @@ def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
     m = manifest.write(
         out, cfg_dict, paths, cell=asdict(cell), overrides=job_overrides(),
         wall_s=round(time.perf_counter() - t0, 3),
-        extra={"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}, "sharding": r.sharding} | h.manifest_extra(cfg_dict),
+        extra=extra | {"timing": asdict(r.timing) | {"rest_s": r.timing.rest_s}, "sharding": r.sharding}
+        | h.manifest_extra(cfg_dict),
     )
     print(f"  wrote {m}")
     h.raise_if_degraded("run", out)

@@ -271,9 +271,12 @@ def host_means(params: EstimatorParams, b_f, b_e, dtype=np.float64) -> tuple[np.
     float64 (the default) is what the planner uses: the means then do not
     depend on how the device vectorised the batch. The episode table's
     ``final_p_f`` / ``final_p_e`` have been float32 means (``dtype=np.float32``).
+    Each row is reduced on its own (not a BLAS matrix-vector product, whose
+    blocking makes a row's last bits depend on the rows beside it), so a mean
+    does not depend on the batch either: a shard's episodes get the whole run's.
     """
-    p_f = np.asarray(b_f, dtype) @ np.asarray(params.grid_f, dtype)
-    p_e = np.asarray(b_e, dtype) @ np.asarray(params.grid_e, dtype)
+    p_f = (np.asarray(b_f, dtype) * np.asarray(params.grid_f, dtype)).sum(axis=-1)
+    p_e = (np.asarray(b_e, dtype) * np.asarray(params.grid_e, dtype)).sum(axis=-1)
     return p_f, p_e
 
 

@@ -39,6 +39,9 @@ NAME = "manifest.json"
 # fold_in(seed, i); batches and worker processes do not change a result).
 EXECUTION_KEYS = ("out", "quiet", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool",
                   "render", "overwrite")
+# Part i of k of a cell's episodes (``config.shard_span``): a shard is a cell of its own config; its
+# manifest's ``shard`` entry says which episodes it holds; null (the whole cell) is left out of the hash.
+SHARD_KEY = "shard"
 ENV_PACKAGES = ("jax", "jaxlib", "numpy", "ortools")
 # hrcsim modules of the output layer (paths relative to the package, or folder prefixes):
 # they cannot change a cell's numbers.
@@ -90,6 +93,8 @@ def hashed_config(cfg_dict: dict, keep: tuple = ()) -> dict:
     for k in EXECUTION_KEYS:
         if k not in keep:
             _drop(d, k)
+    if d.get(SHARD_KEY, "") is None:  # a whole cell hashes as it did before shards existed
+        d.pop(SHARD_KEY)
     return d
 
 
@@ -302,6 +307,8 @@ def verify(cell_dir: Path, expected_hash: str | None = None, *, same_code: bool 
         if sha256_file(f) != rec.get("sha256"):
             return Verdict(False, f"{name} checksum differs", m)
     n = m.get("n_humans")
+    if isinstance(m.get(SHARD_KEY), dict):  # a shard holds episodes [lo, hi) of the cell
+        n = m[SHARD_KEY].get("hi", 0) - m[SHARD_KEY].get("lo", 0)
     if n is not None and files["episodes.parquet"].get("rows") != n:
         return Verdict(False, f"episodes.parquet holds {files['episodes.parquet'].get('rows')} rows, not {n}", m)
     return Verdict(True, "verified", m)

@@ -70,6 +70,13 @@ def episodes(cells: list[Cell], n: int) -> EpisodeTable:
     return EpisodeTable(cell=cell, index=index, cells=tuple(cells))
 
 
+def rows(table: EpisodeTable, lo: int, hi: int) -> EpisodeTable:
+    """Rows ``[lo, hi)`` of ``table``: the same episodes (cells and PRNG streams) as in the whole table.
+
+    A shard of a cell (``shard=i/k``) runs these; its records are those rows of the whole run's."""
+    return EpisodeTable(cell=table.cell[lo:hi], index=table.index[lo:hi], cells=table.cells)
+
+
 def individuals(cells: list[Cell]) -> EpisodeTable:
     """One episode per cell (a population of distinct humans), each its own PRNG stream."""
     return EpisodeTable(cell=np.arange(len(cells)), index=np.arange(len(cells)), cells=tuple(cells))

@@ -63,9 +63,12 @@ class ParquetStream:
         """Append the rows of ``df`` (same columns and dtypes as the first piece)."""
         import pyarrow as pa
 
+        self.write_table(pa.Table.from_pandas(df, preserve_index=False))
+
+    def write_table(self, t) -> None:
+        """Append the rows of the pyarrow table ``t`` (its schema, pandas metadata included, as ``write`` makes it)."""
         if self._closed:
             raise RuntimeError(f"{self.path}: stream already closed")
-        t = pa.Table.from_pandas(df, preserve_index=False)
         if self._schema is None:
             self._schema = t.schema
             self._open()  # the temp file exists from the first piece on
@@ -135,3 +138,30 @@ class ParquetStream:
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None or not self._closed:
             self.abort()
+
+
+def concat_parquet(parts: list[Path], path: Path, offset_column: str | None = None,
+                   offsets: list[int] | None = None) -> Path:
+    """The streamed tables ``parts`` one after the other, as one file at ``path`` (written like a stream).
+
+    ``offset_column``: a column of row numbers (``row`` of the trajectories and actions tables),
+    shifted by ``offsets[j]`` in part ``j``. Row groups are re-cut at ``ROW_GROUP_ROWS`` rows, so the
+    file is byte for byte the one a single stream of the same rows writes (``hrcsim merge``).
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    with ParquetStream(path) as out:
+        for j, part in enumerate(parts):
+            pf = pq.ParquetFile(part)
+            if pf.num_row_groups == 0:  # no rows, but the schema (a shard without actions, say)
+                out.write_table(pf.schema_arrow.empty_table())
+            for g in range(pf.num_row_groups):
+                t = pf.read_row_group(g)
+                if offset_column is not None and offsets[j]:
+                    k = t.schema.get_field_index(offset_column)
+                    col = pc.add(t.column(k), pa.scalar(offsets[j], t.schema.field(k).type))
+                    t = t.set_column(k, t.schema.field(k), col)
+                out.write_table(t)
+        return out.commit()
