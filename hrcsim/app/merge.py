@@ -22,6 +22,7 @@ from hrcsim.run import health, manifest, results
 
 TABLES = ("episodes.parquet", "trajectories.parquet", "actions.parquet")
 ROW_COLUMN = "row"  # trajectories and actions: the episode's row in episodes.parquet
+HEALTH_COLUMNS = ("status", "n_decisions", "n_fallback_plans", "n_wall_limited_plans")  # what health.assess reads
 SUMMED_TIMING = ("stepping_s", "planning_s", "transfer_s", "compile_s", "total_s", "rest_s", "rounds", "decisions")
 
 
@@ -115,7 +116,8 @@ def run_merge(out: str, folders: list[str], overwrite: bool = False) -> Path:
         import pandas as pd
 
         obj = validate.typed(OmegaConf.merge(OmegaConf.structured(config.RunConfig), cfg))
-        h = health.assess(obj, pd.read_parquet(out_p / "episodes.parquet"))
+        # the columns the health check reads, not the whole table (a merged cell may be 10^6 rows)
+        h = health.assess(obj, pd.read_parquet(out_p / "episodes.parquet", columns=list(HEALTH_COLUMNS)))
         timing = {}
         for _, m in parts:
             for key in SUMMED_TIMING:

@@ -41,6 +41,9 @@ LOCK_FREE_S = 120  # a killed driver's cells are stopped by then
 def _env() -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
+    # Ray's single-machine mode: every Ray process (head, workers, the driver) stays on 127.0.0.1
+    # instead of replacing it with the machine's outward address.
+    env["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     return env
 
 
