@@ -706,7 +706,8 @@ class RunConfig:
     episode_index: int = param(0, Int(0, UINT32_MAX), "the episode hrcsim render shows (its PRNG stream)")
     out: Optional[str] = param(None, Maybe(PathTo("folder", exists=False), "Hydra's run folder"),
                                "the folder the results are written to")
-    quiet: bool = param(False, BOOL, "no progress lines")
+    quiet: bool = param(False, BOOL, "no progress bars; without it they are drawn on stderr when stdout "
+                              "is a terminal, else one line a minute after a phase's first minute")
     # Replace an out= folder that holds the finished results of another config (or command);
     # without it such a folder is refused, naming what differs (docs/study.md, "Output folders").
     # --force on the command line is the same. It changes no result: not in a cell's config hash.

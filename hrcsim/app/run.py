@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
 from hrcsim import stats
-from hrcsim.app import output
+from hrcsim.app import output, progress
 from hrcsim.app.configs import prepare
 from hrcsim.model import task
 from hrcsim.run import health, manifest, population, results, simulate
 
 SUMMARY_METRICS = ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan")
-
-
-def progress(done, total, elapsed):
-    """One progress line on stderr: episodes done, rate and ETA."""
-    rate = done / elapsed if elapsed > 0 else float("nan")
-    eta = (total - done) / rate if rate > 0 else float("nan")
-    print(f"  {done}/{total} episodes, {rate:.1f} episodes/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
 
 
 def timing_line(r) -> str:
@@ -66,9 +58,10 @@ def job_overrides() -> list[str]:
 
 
 def simulate_to(obj, cells, n, out: Path):
-    """``simulate`` streaming its records to ``out``."""
+    """``simulate`` streaming its records to ``out``, with a progress bar of its episodes."""
     out.mkdir(parents=True, exist_ok=True)
-    return simulate.simulate(obj, cells, n, progress=None if obj.quiet else progress, stream=out)
+    with progress.Episodes(quiet=obj.quiet) as bar:
+        return simulate.simulate(obj, cells, n, progress=bar, stream=out)
 
 
 def folder_label(obj, folder: Path) -> str:
@@ -155,7 +148,8 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
         f"patterns={list(obj.population.patterns)}, N={obj.n_humans} per pattern, robot.durations="
         f"{obj.robot.durations}, seed={obj.seed}"
     )
-    episodes, traj, cmp = compare.run(obj, obj.planner, progress=None if obj.quiet else progress)
+    with progress.Episodes(quiet=obj.quiet) as bar:
+        episodes, traj, cmp = compare.run(obj, obj.planner, progress=bar)
     table = compare.markdown(cmp)
     print(table)
     h = health.assess(obj, episodes)

@@ -2,7 +2,7 @@
 
 The sweep file, its cells and their names are ``hrcsim.paper.sweep``'s; this module runs
 them: one Hydra multirun per grid of the task it is given (``hrcsim run``'s cell task),
-progress on stderr, ``sweep.json`` with the cells and the wall time.
+a progress bar of the cells on stderr, ``sweep.json`` with the cells and the wall time.
 """
 
 from __future__ import annotations
@@ -15,13 +15,12 @@ import threading
 import time
 from pathlib import Path
 
-from hrcsim.app import output
+from hrcsim.app import output, progress
 from hrcsim.app.run import run_cell
 from hrcsim.config import conf_dir
 from hrcsim.paper.sweep import RESOLVER, SWEEP_JSON, Cell, hydra_value, load_spec, plan
 from hrcsim.run import manifest
 
-PROGRESS_EVERY_S = 30.0  # a progress line at least this often
 PROGRESS_POLL_S = 1.0  # how often the cells' manifests are looked at
 
 
@@ -33,18 +32,19 @@ def _fmt_s(s: float) -> str:
 
 
 class Progress(threading.Thread):
-    """Watches the cells' manifests and prints cells done, episodes per second and an ETA."""
+    """Watches the cells' manifests and moves a bar of cells done (``hrcsim.app.progress``).
 
-    def __init__(self, root: Path, cells: list[Cell], resumed: set, every_s: float = PROGRESS_EVERY_S,
-                 poll_s: float = PROGRESS_POLL_S, stream=None):
+    ``line()`` is the sweep's closing summary: cells done, episodes per second and an ETA."""
+
+    def __init__(self, root: Path, cells: list[Cell], resumed: set, poll_s: float = PROGRESS_POLL_S,
+                 quiet: bool = False):
         super().__init__(daemon=True)
         self.root, self.cells, self.resumed = root, cells, set(resumed)
-        self.every_s, self.poll_s = every_s, poll_s
-        self.stream = stream or sys.stderr
+        self.poll_s, self.quiet = poll_s, quiet
         self.t0 = time.time()
         self.done: set[str] = set()
         self._halt = threading.Event()
-        self._last = 0.0
+        self.bar = None
 
     def _scan(self) -> None:
         for c in self.cells:
@@ -60,26 +60,33 @@ class Progress(threading.Thread):
             if m.get("config_hash") == c.config_hash:
                 self.done.add(c.name)
 
-    def line(self) -> str:
-        total = len(self.cells)
-        n_done = len(self.done) + len(self.resumed)
+    def _rate(self) -> tuple[int, int, float]:
         eps = sum(c.n_humans for c in self.cells if c.name in self.done)
         left = sum(c.n_humans for c in self.cells if c.name not in self.done and c.name not in self.resumed)
         dt = time.time() - self.t0
-        rate = eps / dt if dt > 0 else 0.0
+        return eps, left, eps / dt if dt > 0 else 0.0
+
+    def line(self) -> str:
+        total = len(self.cells)
+        n_done = len(self.done) + len(self.resumed)
+        eps, left, rate = self._rate()
         eta = left / rate if rate > 0 else float("nan") if left else 0.0
         return (
             f"[sweep] cells {n_done}/{total} done ({len(self.done)} computed, {len(self.resumed)} resumed), "
-            f"{eps} episodes in {_fmt_s(dt)}, {rate:.2f} episodes/s, ETA {_fmt_s(eta)}"
+            f"{eps} episodes in {_fmt_s(time.time() - self.t0)}, {rate:.2f} episodes/s, ETA {_fmt_s(eta)}"
         )
 
-    def tick(self, force: bool = False) -> None:
-        before = len(self.done)
+    def tick(self) -> None:
         self._scan()
-        now = time.time()
-        if force or len(self.done) != before or now - self._last >= self.every_s:
-            self._last = now
-            print(self.line(), file=self.stream, flush=True)
+        if self.bar is not None:
+            eps, _, rate = self._rate()
+            self.bar.bar.set_postfix_str(f"{len(self.resumed)} resumed, {rate:.1f} episodes/s", refresh=False)
+            self.bar.set(len(self.done) + len(self.resumed))
+
+    def start(self) -> None:
+        self.bar = progress.Bar(len(self.cells), "sweep cells", "cell", self.quiet)  # before a cell's own bar
+        self.bar.set(len(self.resumed))
+        super().start()
 
     def run(self) -> None:
         while not self._halt.wait(self.poll_s):
@@ -88,7 +95,9 @@ class Progress(threading.Thread):
     def stop(self) -> None:
         self._halt.set()
         self.join(timeout=5)
-        self._scan()
+        self.tick()
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _write_json(path: Path, d: dict) -> None:
@@ -189,8 +198,9 @@ def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path
         "resumed": sorted(done),
     }
     _write_json(root / SWEEP_JSON, record)
-    progress = Progress(root, cells, done)
-    progress.start()
+    quiet = any(o.replace(" ", "").lower() in ("quiet=true", "+quiet=true") for o in overrides)
+    watch = Progress(root, cells, done, quiet=quiet)
+    watch.start()
     t0 = time.time()
     status = "failed"
     try:
@@ -201,7 +211,7 @@ def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path
         status = "interrupted"
         raise
     finally:
-        progress.stop()
+        watch.stop()
         ok = [c.name for c in cells if manifest.verify(root / c.name, c.config_hash)]
         missing = [c.name for c in cells if c.name not in ok]
         if status == "finished" and missing:
@@ -209,10 +219,10 @@ def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path
         wall = time.time() - t0
         record.update(
             status=status, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_s=round(wall, 1),
-            computed=sorted(progress.done), missing=missing,
+            computed=sorted(watch.done), missing=missing,
         )
         _write_json(root / SWEEP_JSON, record)
-        print(progress.line(), file=sys.stderr, flush=True)
+        print(watch.line(), file=sys.stderr, flush=True)
         print(
             f"hrcsim sweep {spec.name}: {status} in {_fmt_s(wall)} ({wall:.1f} s); {len(ok)}/{len(cells)} cells "
             f"verified" + (f"; missing: {', '.join(missing)}" if missing else "") + f"\n  hrcsim report {root}",

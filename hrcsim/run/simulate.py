@@ -279,6 +279,11 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
     then written there batch by batch (``episodes.parquet``,
     ``trajectories.parquet``, ``actions.parquet``, each via a temp file renamed
     when the run is complete), and only the episode table is kept in memory.
+
+    ``progress``: None, or a callable ``progress(done, total, elapsed_s)`` that the host loop
+    calls between rounds (episodes ended so far, of ``total``), and once as
+    ``progress(done, total, elapsed_s, compiling=True)`` before round functions are first
+    called at a batch shape (their compilation).
     """
     t_start = time.perf_counter()
     health.allowed_share(cfg)  # a bad solver.max_fallback_share fails before the work, not after it
@@ -307,6 +312,8 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
             fallbacks = np.zeros(batch, np.int64)
             wall = np.zeros(batch, np.int64)
             capped = False
+            if progress is not None and ("init", *shape) not in compiled:
+                progress(start, total, time.perf_counter() - t_start, compiling=True)
             state, dt = _timed(rounds.init, ep)
             _account(timing, compiled, ("init", *shape), dt, "stepping_s")
             cap = max_rounds(cfg)
@@ -320,6 +327,9 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
                 view = jax.device_get(rounds.view(ep, state))
                 _account(timing, compiled, ("view", *shape), time.perf_counter() - t0, "transfer_s")
                 pend = np.nonzero(view.pending)[0]
+                if progress is not None:
+                    ended = int(jnp.count_nonzero(state.status[: len(rows)] != task.RUNNING))
+                    progress(start + ended, total, time.perf_counter() - t_start)
                 if len(pend) == 0:
                     break
                 t0 = time.perf_counter()
