@@ -18,7 +18,6 @@ place that does so.
 
 from __future__ import annotations
 
-import logging
 import sys
 
 from hrcsim import config
@@ -70,10 +69,13 @@ def _guarded(fn, *args):
 
 
 def _quiet_libraries() -> None:
-    """JAX logs its backend probing (no TPU, ...) at INFO when first used: not the user's business.
+    """Libraries' import-time prints and INFO logs (Warp missing, OpenGL_accelerate missing, JAX's
+    backend probing) become debug log records (``hrcsim.app.noise``).
 
     Called before the app modules are imported, since importing them starts JAX."""
-    logging.getLogger("jax").setLevel(logging.WARNING)
+    from hrcsim.app import noise
+
+    noise.quiet()
 
 
 # Hydra tasks: module-level functions, so that a launcher can pickle them.

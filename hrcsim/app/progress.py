@@ -157,3 +157,36 @@ class Episodes:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class Steps:
+    """A callable for a phase that tells its size, then ticks: ``steps(n, passes)`` opens a bar of
+    ``n * passes`` steps (n ``unit``s, each done ``passes`` times), ``steps()`` marks one done."""
+
+    def __init__(self, desc: str, unit: str, quiet: bool = False):
+        self.desc, self.unit, self.quiet = desc, unit, quiet
+        self.bar: Bar | None = None
+        self.done = 0
+
+    def __call__(self, n: int | None = None, passes: int = 1) -> None:
+        if n is not None:
+            self.close()
+            desc = self.desc if passes == 1 else f"{self.desc} ({n} x {passes} passes)"
+            self.bar, self.done = Bar(int(n) * int(passes), desc, self.unit, self.quiet), 0
+            return
+        if self.bar is not None:
+            self.done += 1
+            self.bar.set(self.done)
+            if self.done >= self.bar.bar.total:
+                self.close()  # before the phase prints its result
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hrcsim.app import output
+from hrcsim.app import output, progress
 from hrcsim.app.run import claimed
 
 
@@ -35,7 +35,8 @@ def _render(obj, out: Path) -> list[Path]:
     cell = population.cell_from_config(obj.human, obj.planner)
     k = int(obj.episode_index)
     table = population.EpisodeTable(cell=np.array([0]), index=np.array([k]), cells=(cell,))
-    r = simulate.simulate(obj, [cell], progress=None, table=table)
+    with progress.Episodes(quiet=obj.quiet) as bar:
+        r = simulate.simulate(obj, [cell], progress=bar, table=table)
     e = r.episodes.iloc[0]
     title = (
         f"episode {k} (seed {obj.seed}): p_follow {cell.p_follow}, p_error {cell.p_error}, {cell.planner}, "
@@ -54,11 +55,12 @@ def _render(obj, out: Path) -> list[Path]:
     if not pictures:
         return files
     scen = scenario.build(obj.scenario, obj.robot, float(obj.planner.assumed_human_speed))
-    pics = render.render_episode(
-        r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
-        robot_speed=getattr(obj.dynamics, "robot_speed_mps", None),
-        red_light_zone_m=getattr(obj.dynamics, "red_light_zone_m", None),
-    )
+    with progress.Steps("render frames", "frame", obj.quiet) as bar:
+        pics = render.render_episode(
+            r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
+            robot_speed=getattr(obj.dynamics, "robot_speed_mps", None),
+            red_light_zone_m=getattr(obj.dynamics, "red_light_zone_m", None), progress=bar,
+        )
     period = pics.times[1] - pics.times[0] if len(pics.times) > 1 else 0.0
     print(f"  rendered {len(pics.times)} frames every {period:.2f} s of sim time up to {pics.times[-1]:.1f} s "
           f"(MuJoCo renderer, MUJOCO_GL={pics.backend or 'default'})")

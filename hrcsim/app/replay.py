@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from hrcsim.app import output
+from hrcsim.app import output, progress
 from hrcsim.errors import UserError
 from hrcsim.userstudy import replay as study_replay
 
@@ -50,7 +50,8 @@ def run_replay(args: list[str]) -> dict:
     args = [str(a) for a in args]
     kv = _check(args)
     overwrite = kv.pop("overwrite", "false").lower() in TRUE
-    rest = [a for a in args if a.partition("=")[0].strip() != "overwrite"]
+    quiet = kv.pop("quiet", "false").lower() in TRUE
+    rest = [a for a in args if a.partition("=")[0].strip() not in ("overwrite", "quiet")]
     out = kv["out"]
     with output.claim(out, f"out={out}", "replay", kv, overwrite=overwrite) as claim:
         note = claim.note()  # another replay's report replaced (overwrite=true), or an unfinished run's files
@@ -59,7 +60,8 @@ def run_replay(args: list[str]) -> dict:
         claim.remove_replaced()
         before = _files(claim.folder)
         try:
-            summary = study_replay.main_replay(rest)
+            with progress.Steps("replay sessions", "session", quiet) as bar:
+                summary = study_replay.main_replay(rest, progress=bar)
         except UserError:
             raise
         except (ValueError, FileNotFoundError) as exc:  # the replay's own argument and file checks

@@ -733,8 +733,12 @@ class Pictures:
 
 
 def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out: Path, backend: str = "",
-                   robot_speed: float | None = None, red_light_zone_m: float | None = None) -> Pictures:
-    """Replay one episode's ``actions`` through the room and write ``frames/*.png`` and ``room.gif``."""
+                   robot_speed: float | None = None, red_light_zone_m: float | None = None,
+                   progress=None) -> Pictures:
+    """Replay one episode's ``actions`` through the room and write ``frames/*.png`` and ``room.gif``.
+
+    ``progress``: None, or a callable called once with the number of frames, then with no
+    argument after each frame."""
     from PIL import Image
 
     from hrcsim.dynamics import room as room_lib
@@ -752,6 +756,8 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
         for old in frame_dir.glob("frame_*.png"):
             old.unlink()
     paths, images, states = [], [], []
+    if progress is not None:
+        progress(len(times))
     with RoomRenderer(room, target, int(rcfg.height)) as ren:
         for i, (t, qpos, light) in enumerate(replay.run(times)):
             blocks, carried, doing = replay.state_at(t)
@@ -766,6 +772,8 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
             if rcfg.gif:
                 # Palette images (what the GIF stores anyway) hold a third of the memory of RGB.
                 images.append(img.convert("P", palette=Image.Palette.ADAPTIVE))
+            if progress is not None:
+                progress()
     gif = None
     if rcfg.gif and images:
         gif = out / "room.gif"

@@ -640,10 +640,10 @@ def compare_session(s: Session, rep: dict, steps: list[Step]) -> dict:
     }
 
 
-def replay_study(frames: StudyFrames, rules: ReplayRules = DEFAULT_RULES) -> tuple[pd.DataFrame, dict]:
+def replay_study(frames: StudyFrames, rules: ReplayRules = DEFAULT_RULES, progress=None) -> tuple[pd.DataFrame, dict]:
     """Replay every complete session: (one row per session, {(id, task): trajectory dict}).
 
-    A session whose logs do not reach the end of the task (``data.incomplete_sessions``) is not
+    ``progress``: None, or a callable called with no argument after each session. A session whose logs do not reach the end of the task (``data.incomplete_sessions``) is not
     replayed: ``df.attrs["left_out"]`` = {"id/task": why}. Raises ``StudyDataError`` when none is left."""
     _check_rules(rules)
     runner = _Runner(rules)
@@ -658,6 +658,8 @@ def replay_study(frames: StudyFrames, rules: ReplayRules = DEFAULT_RULES) -> tup
         steps = build_steps(s, rules)
         rep = runner.run(s, steps)
         rows.append(compare_session(s, rep, steps))
+        if progress is not None:
+            progress()
         trajectories[(s.id, s.task)] = {
             "t_norm": s.est_t_norm, "p_f_logged": s.est_p_f, "p_e_logged": s.est_p_e,
             "p_f": rep["p_f"], "p_e": rep["p_e"], "repeat_of_prev": s.est_repeat,
@@ -732,11 +734,11 @@ def summarise(df: pd.DataFrame) -> dict:
     }
 
 
-def rule_effects(frames: StudyFrames, variants: dict[str, ReplayRules] | None = None) -> pd.DataFrame:
+def rule_effects(frames: StudyFrames, variants: dict[str, ReplayRules] | None = None, progress=None) -> pd.DataFrame:
     """Headline numbers of the replay under each rule variant (one row per variant)."""
     rows = []
     for name, rules in (variants or RULE_VARIANTS).items():
-        df, _ = replay_study(frames, rules)
+        df, _ = replay_study(frames, rules, progress)
         s = summarise(df)
         rows.append({
             "rules": name,
@@ -928,15 +930,29 @@ def write_report(df: pd.DataFrame, trajectories: dict, out_dir: str | Path,
 # Command-line hook
 
 
+def replay_passes(effects: bool = True) -> int:
+    """How many times ``run_replay`` replays every session: once, and with ``effects`` once per
+    rule variant and once for the figure's alternative."""
+    return 1 + (len(RULE_VARIANTS) + 1 if effects else 0)
+
+
 def run_replay(data: str, out: str, rules: ReplayRules = DEFAULT_RULES, effects: bool = True,
-               quiet: bool = False) -> dict:
-    """Replay a study folder, write the report into ``out`` and return its summary."""
+               quiet: bool = False, progress=None) -> dict:
+    """Replay a study folder, write the report into ``out`` and return its summary.
+
+    ``progress``: None, or a callable ``progress(n_sessions, passes)`` called once the sessions
+    are known, then with no argument after each session replayed (``replay_passes`` passes)."""
     frames = load_study(data)
-    df, traj = replay_study(frames, rules)
-    table = rule_effects(frames) if effects else None
+    tick = None
+    if progress is not None:
+        incomplete = incomplete_sessions(frames)
+        progress(sum(k not in incomplete for k in frames.session_keys()), replay_passes(effects))
+        tick = progress
+    df, traj = replay_study(frames, rules, tick)
+    table = rule_effects(frames, progress=tick) if effects else None
     alt = None
     if effects:
-        _, alt_traj = replay_study(frames, RULE_VARIANTS[FIGURE_ALTERNATIVE])
+        _, alt_traj = replay_study(frames, RULE_VARIANTS[FIGURE_ALTERNATIVE], tick)
         alt = (FIGURE_ALTERNATIVE, alt_traj)
     summary = write_report(df, traj, out, effects=table, source=str(data), alternative=alt,
                            integrity=frames.integrity.text())
@@ -983,7 +999,7 @@ def _args_dict(cfg_or_args) -> dict:
     return dict(vars(cfg_or_args))
 
 
-def main_replay(cfg_or_args) -> dict:
+def main_replay(cfg_or_args, progress=None) -> dict:
     """Entry of ``hrcsim replay data=PATH out=PATH [effects=false]``.
 
     Accepts a mapping, a config object or a list of ``key=value`` strings.
@@ -1009,4 +1025,4 @@ def main_replay(cfg_or_args) -> dict:
             overrides[name] = value
     rules = dataclasses.replace(DEFAULT_RULES, **overrides)
     effects = str(args.get("effects", "true")).lower() in ("1", "true", "yes")
-    return run_replay(str(args["data"]), str(args["out"]), rules, effects=effects)
+    return run_replay(str(args["data"]), str(args["out"]), rules, effects=effects, progress=progress)
