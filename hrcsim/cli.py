@@ -11,9 +11,11 @@
 ``run``, ``study`` and ``render`` are Hydra applications (``-m``, ``--cfg`` work as usual;
 ``--help`` lists every key from the schema); their config, and that of every cell of a
 multirun, is composed and checked here before Hydra starts. ``offline`` composes the same
-config without a run folder. A user's mistake (``hrcsim.errors.UserError``: a bad key, a
-value out of range, a missing file) prints one message and exits 2; this module is the only
-place that does so.
+config without a run folder. Exit codes: 0 done; 2 a user's mistake
+(``hrcsim.errors.UserError``: a bad key, a value out of range, a missing file, a degraded run;
+Hydra's own parse and config errors too), printed as one message; 1 an internal error (an
+uncaught exception, with its traceback; a sweep with cells missing); 130 interrupted. This
+module is the only place that turns errors into exit codes.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ from hrcsim.errors import UserError
 from hrcsim.paper import sweep as _sweep_cells  # noqa: F401  registers the cell-name resolver that sweep jobs use
 
 USAGE = __doc__.split("\n\n")[1]
-EXIT_USER_ERROR = 2
+EXIT_USER_ERROR = 2  # a user's mistake: any config error (Hydra's included), a bad path, a degraded run
+EXIT_INTERNAL = 1  # an error of hrcsim itself (Python's and Hydra's code for an uncaught exception)
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
-EXIT_INCOMPLETE = 1  # a sweep that ended with cells missing
+EXIT_INCOMPLETE = EXIT_INTERNAL  # a sweep that ended with cells missing (a cell failed)
 
 SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [hydra overrides]
 
@@ -40,9 +43,30 @@ SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [hydra overrides
 
 REPORT_USAGE = """usage: hrcsim report DIR [--out OUT] [--no-figures]
 
-  DIR     a sweep folder (hrcsim sweep ... out=DIR, or hydra.sweep.dir of hrcsim run -m)
-  --out   where to write (default: DIR)
+  DIR           a sweep folder (hrcsim sweep ... out=DIR, hydra.sweep.dir of hrcsim run -m,
+                or the out= folder of hrcsim study)
+  --out OUT     where to write (default: DIR)
+  --no-figures  tables and findings only
 """
+
+REPLAY_USAGE = """usage: hrcsim replay data=PATH out=PATH [effects=true|false] [rules.NAME=VALUE ...]
+                     [overwrite=true | --force] [quiet=true]
+
+  data=PATH          a study folder (e.g. ../shared/study/dev)
+  out=PATH           where the report is written (report.md, tables, figures)
+  effects=false      skip the table of every rule variant (one replay instead of 20)
+  rules.NAME=VALUE   a reconstruction rule of hrcsim.userstudy.replay.ReplayRules (docs/replay.md)
+  overwrite=true     replace an out= folder holding another replay's report (--force)
+  quiet=true         no progress bar
+"""
+
+OFFLINE_USAGE = """usage: hrcsim offline [key=value ...] [group=option ...]
+
+Prints, as JSON, the makespan-optimal allocation of the configured scenario for a human of
+speed human.speed. It takes the keys of hrcsim run (hrcsim run --help lists them).
+"""
+
+HELP = ("-h", "--help", "help")
 
 
 FORCE_COMMANDS = ("run", "study", "render", "sweep", "replay")  # the commands that write an out= folder
@@ -101,6 +125,9 @@ def task_render(cfg) -> None:
 
 
 def cmd_offline(args: list[str]) -> int:
+    if any(a in HELP for a in args):
+        print(OFFLINE_USAGE)
+        return 0
     _quiet_libraries()
     from hrcsim.app import offline
 
@@ -109,6 +136,11 @@ def cmd_offline(args: list[str]) -> int:
 
 
 def cmd_replay(args: list[str]) -> int:
+    if any(a in HELP for a in args):
+        print(REPLAY_USAGE)
+        return 0
+    if not args:
+        _fail(f"replay: data=PATH and out=PATH are needed\n{REPLAY_USAGE}")
     _quiet_libraries()
     from hrcsim.app import replay
 
@@ -117,7 +149,7 @@ def cmd_replay(args: list[str]) -> int:
 
 
 def cmd_sweep(args: list[str]) -> int:
-    if args and args[0] in ("-h", "--help", "help"):
+    if any(a in HELP for a in args):
         print(SWEEP_USAGE)
         return 0
     dry = "--dry-run" in args
@@ -146,7 +178,7 @@ def cmd_sweep(args: list[str]) -> int:
 
 
 def cmd_report(args: list[str]) -> int:
-    if args and args[0] in ("-h", "--help", "help"):
+    if any(a in HELP for a in args):
         print(REPORT_USAGE)
         return 0
     out, figures, rest = None, True, []
@@ -189,8 +221,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help", "help"):
-        print("usage: hrcsim <command> [hydra overrides]\n\n" + USAGE)
+    if not argv or argv[0] in HELP:
+        from hrcsim.app.configs import EXIT_CODES
+
+        print("usage: hrcsim <command> [hydra overrides]\n\n" + USAGE
+              + "\n\n`hrcsim <command> --help` tells each command's arguments.\n\n" + EXIT_CODES)
         return 0
     sub, rest = argv[0], argv[1:]
     rest = _force(sub, rest)
@@ -215,9 +250,11 @@ def hydra_command(sub: str, rest: list[str]) -> int:
     """
     from hydra._internal.utils import get_args_parser
 
-    from hrcsim.app import configs
+    from hrcsim.app import configs, output
 
-    args = get_args_parser().parse_intermixed_args(rest)  # a malformed option: argparse's message, exit 2
+    parser = get_args_parser()
+    parser.prog = f"hrcsim {sub}"
+    args = parser.parse_intermixed_args(rest)  # a malformed option: argparse's message, exit 2
     if args.help:
         print(configs.help_text(sub))
         return 0
@@ -225,7 +262,14 @@ def hydra_command(sub: str, rest: list[str]) -> int:
         _guarded(configs.precheck, args.overrides, args.multirun)
     options = [a for a in rest if a not in args.overrides]
     sys.argv = [f"hrcsim {sub}"] + options + args.overrides
-    configs.hydra_app(HYDRA_APPS[sub])()
+    try:
+        configs.hydra_app(HYDRA_APPS[sub])()
+    except SystemExit as exc:
+        if exc.code == EXIT_INTERNAL and not output.hydra_launched():
+            # Hydra printed why it refused its own arguments (--config-name, --config-dir, ...)
+            # before composing a config: a user's mistake.
+            return EXIT_USER_ERROR
+        raise
     return 0
 
 

@@ -149,3 +149,82 @@ def test_multirun_runs_every_checked_cell(tmp_path):
                "quiet=true", f"out={tmp_path / 'mr'}", f"hydra.sweep.dir={tmp_path / 'mr'}", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert len(list((tmp_path / "mr").glob("*/episodes.parquet"))) == 2
+
+
+# --- issue 15: help, usage and one exit-code convention --------------------------------------
+
+
+def _leaf_keys(d: dict, head: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            yield from _leaf_keys(v, f"{head}{k}.")
+        else:
+            yield f"{head}{k}"
+
+
+@pytest.mark.parametrize("groups", [[], ["scenario=sim2022", "dynamics=event"], ["population=study", "planner=nonadaptive_e035"]])
+def test_help_lists_every_leaf_key_of_the_composed_config(groups):
+    from omegaconf import OmegaConf
+
+    from hrcsim.app import configs
+
+    keys = list(_leaf_keys(OmegaConf.to_container(configs.compose(groups), resolve=False)))
+    assert len(keys) > 100
+    p = hrcsim("run", "--help")
+    assert p.returncode == 0
+    listed = {line.split(":", 1)[0].strip() for line in p.stdout.splitlines() if line.startswith("  ") and ": " in line}
+    assert [k for k in keys if k not in listed] == []
+    for g, opts in configs.group_options().items():
+        assert f"  {g}: {', '.join(opts)}" in p.stdout
+    assert "hydra" not in listed and "Powered by Hydra" not in p.stdout and "_schema" not in p.stdout
+    assert "Exit codes: 0 done; 2 a user error" in p.stdout
+
+
+@pytest.mark.parametrize("command, words", [("replay", ["data=PATH", "out=PATH", "effects="]),
+                                            ("offline", ["hrcsim offline", "human.speed"]),
+                                            ("sweep", ["hrcsim sweep FILE", "--dry-run"]),
+                                            ("report", ["hrcsim report DIR", "--no-figures"])])
+def test_help_of_every_command_is_its_usage_with_exit_0(command, words):
+    p = hrcsim(command, "--help")
+    assert p.returncode == 0, p.stderr
+    for w in ["usage: ", *words]:
+        assert w in p.stdout
+
+
+@pytest.mark.parametrize("command, word", [("sweep", "usage: hrcsim sweep FILE"), ("report", "usage: hrcsim report DIR"),
+                                           ("replay", "usage: hrcsim replay data=PATH")])
+def test_a_command_without_its_arguments_prints_usage_and_exits_2(command, word):
+    p = hrcsim(command)
+    assert p.returncode == 2 and word in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("args", [["run", "human.p_error==0.3"], ["run", "-m", "human.p_error=range(0,1"],
+                                  ["study", "'scenario.pattern=B"], ["offline", "human.speed=[1,"],
+                                  ["run", "--config-name=nope"], ["run", "--config-dir=/nonexistent/conf"],
+                                  ["run", "--no-such-option"]])
+def test_hydra_override_and_option_errors_exit_2(args, tmp_path):
+    p = hrcsim(*args, cwd=tmp_path)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr
+    assert not any(tmp_path.iterdir())  # nothing ran
+
+
+def test_an_internal_error_exits_1_and_a_user_error_2(tmp_path, monkeypatch):
+    """A fault injected in the run (a bug) exits 1 through Hydra; a UserError raised there exits 2."""
+    from hrcsim import cli
+    from hrcsim.app import run as app_run
+    from hrcsim.errors import UserError
+
+    monkeypatch.chdir(tmp_path)
+
+    def bug(cfg):
+        raise RuntimeError("injected fault")
+
+    def mistake(cfg):
+        raise UserError("injected user error")
+
+    for fault, code in ((bug, 1), (mistake, 2)):
+        monkeypatch.setattr(app_run, "run_cell", fault)
+        with pytest.raises(SystemExit) as exc:
+            cli.main(["run", "n_humans=1", "dynamics=event", f"out={tmp_path / fault.__name__}"])
+        assert exc.value.code == code

@@ -129,6 +129,7 @@ def help_text(command: str = "run") -> str:
     for g, opts in group_options().items():
         lines.append(f"  {g}: {', '.join(opts)}")
     lines += ["", "Keys (key=value): type, default; what is allowed; what it means"]
+    entries = _mapping_defaults()
     section = None
     for key, t, default, allowed, meaning in key_rows():
         head = key.rsplit(".", 1)[0] if "." in key else ""
@@ -138,7 +139,24 @@ def help_text(command: str = "run") -> str:
         lines.append(f"  {key}: {t} = {default}")
         for text in (f"allowed: {allowed}", meaning):
             lines += textwrap.wrap(text, width=96, initial_indent="      ", subsequent_indent="        ")
+        for entry, value in entries.get(key, {}).items():  # a mapping's entries are keys too
+            lines.append(f"    {key}.{entry}: {_type_name(type(value))} = {_show(value)}")
+    lines += ["", EXIT_CODES]
     return "\n".join(lines) + "\n"
+
+
+EXIT_CODES = """Exit codes: 0 done; 2 a user error (a bad key, value, override or path; a run whose
+health check failed); 1 an internal error (a bug: please report it with the traceback)."""
+
+
+def _mapping_defaults() -> dict[str, dict]:
+    """key -> its default entries, for the keys whose value is a mapping (their entries are keys too)."""
+    out = {}
+    for key, f in validate.declared().items():
+        default = f.default_factory() if f.default_factory is not NO_DEFAULT else f.default
+        if isinstance(default, dict):
+            out[key] = default
+    return out
 
 
 def markdown_table() -> str:

@@ -431,6 +431,13 @@ def claim(folder, label: str, command: str, cfg_dict: dict | None = None, *, ove
 # --- Hydra: its run folder inside out=, and nothing written for a refused command ------------
 
 _REFUSED: dict[str, UserError] = {}  # in this process: the error of the folder refused before Hydra wrote
+_LAUNCHED = {"hydra": False}  # in this process: Hydra composed the config and started a run or multirun
+
+
+def hydra_launched() -> bool:
+    """Whether Hydra got as far as starting a run (its config composed): an exit 1 before that is
+    Hydra refusing its own arguments (a user error), one after it an error of the run."""
+    return _LAUNCHED["hydra"]
 
 
 def raise_if_refused() -> None:
@@ -523,6 +530,7 @@ class HydraOutput:
     def _start(self, config, multirun: bool) -> None:
         from omegaconf import OmegaConf
 
+        _LAUNCHED["hydra"] = True
         dir_key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
         out = OmegaConf.select(config, "out", default=None)
         label = f"out={out}" if out else f"{dir_key}={OmegaConf.select(config, dir_key)}"
