@@ -13,7 +13,21 @@ from hrcsim.app.configs import prepare
 from hrcsim.model import task
 from hrcsim.run import health, manifest, population, results, simulate
 
-SUMMARY_METRICS = ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan")
+# metric -> (its unit, digits): counts per episode, or seconds of sim time
+SUMMARY_METRICS = {
+    "n_human_errors": ("errors", 2),
+    "n_assigned_to_human": ("subtasks", 2),
+    "n_assigned_to_robot": ("subtasks", 2),
+    "makespan": ("s", 1),
+}
+
+
+def summary_lines(df) -> list[str]:
+    """The run's summary: per metric, ``mean [95% CI] unit`` over the episodes."""
+    lines = [f"  {'mean [95% CI] of ' + str(len(df)) + ' episodes':22s}"]
+    for metric, (unit, digits) in SUMMARY_METRICS.items():
+        lines.append(f"  {metric:22s} {stats.fmt_ci(df[metric], digits)} {unit}")
+    return lines
 
 
 def timing_line(r) -> str:
@@ -119,8 +133,8 @@ def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
     )
     r = simulate_to(obj, [cell], obj.n_humans, out)
     df = r.episodes
-    for metric in SUMMARY_METRICS:
-        print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
+    for line in summary_lines(df):
+        print(line)
     counts = df.status.value_counts()
     print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in (*task.STATUS_NAMES[1:], health.STATUS_ROUND_CAP)))
     print("  " + timing_line(r))

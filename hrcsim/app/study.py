@@ -9,9 +9,9 @@ from hrcsim.paper import cells as paper_cells
 from hrcsim.run import health
 
 TABLES = (
-    ("n_human_errors", "Mean human errors [95% CI]", 2),
-    ("n_assigned_to_human", "Mean subtasks assigned to the human [95% CI]", 2),
-    ("makespan", "Mean makespan, s [95% CI]", 0),
+    ("n_human_errors", "Human errors per episode (count): mean [95% CI]", 2),
+    ("n_assigned_to_human", "Subtasks assigned to the human per episode (count): mean [95% CI]", 2),
+    ("makespan", "Makespan (s): mean [95% CI]", 0),
 )
 
 
