@@ -119,6 +119,20 @@ def test_report_writes_tables_findings_and_figures(study_dir):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
+def test_figures_have_no_cut_or_overlapping_text(study_dir, tmp_path, caplog):
+    """Every figure the report writes, and the color split with a long note, lay out cleanly."""
+    import logging
+
+    from hrcsim.paper.report import figures
+    from hrcsim.paper.report.collect import collect
+
+    with caplog.at_level(logging.WARNING, logger=figures.__name__):
+        r = report.build(study_dir, tmp_path / "out")
+        figures.fig_colors(collect(study_dir), tmp_path / "long.png", "N = 1000..1200 per cell, kitting world " * 3)
+    assert len([k for k in r["written"] if k.startswith("figures/")]) == 5
+    assert [rec.getMessage() for rec in caplog.records] == []
+
+
 def test_tests_are_the_scipy_tests(study_dir):
     report.build(study_dir, figures=False)
     t = pd.read_csv(study_dir / "table4_tests.csv")
