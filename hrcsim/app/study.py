@@ -1,12 +1,30 @@
-"""``hrcsim study``: the paper's 9 human cells x 3 planners in one batch, printed as tables."""
+"""``hrcsim study``: the paper's 9 human cells x 3 planners in one batch, printed as tables.
+
+The batch runs in one ``simulate`` call (so the round functions and the plan cache serve every
+cell); its records are then written as a sweep writes them, one folder per cell named as a
+sweep names it (``pf0.3_pe0.1_adaptive/``) with ``episodes``, ``trajectories`` and ``actions``
+Parquet files and a ``manifest.json``, so that ``hrcsim report OUT`` reads a study as it reads
+a sweep.
+"""
 
 from __future__ import annotations
+
+import dataclasses
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
 
 from hrcsim.app import output
 from hrcsim.app.configs import compose_planner
 from hrcsim.app.run import claimed, out_dir, simulate_to, timing_line, written
 from hrcsim.paper import cells as paper_cells
-from hrcsim.run import health
+from hrcsim.paper import sweep as sweep_names
+from hrcsim.run import health, manifest, results
+
+BATCH_DIR = ".study-batch"  # the batch's streamed tables, split into the cell folders and removed
 
 TABLES = (
     ("n_human_errors", "Human errors per episode (count): mean [95% CI]", 2),
@@ -33,7 +51,10 @@ def _run_study(obj, cfg_dict, out, claim) -> None:
         f"dynamics={obj.dynamics.name}, seed={obj.seed}",
         flush=True,
     )
-    r = simulate_to(obj, cells, obj.n_humans, out)
+    manifest.code_record()  # the source as loaded, before a long simulation
+    t0 = time.perf_counter()
+    batch = out / BATCH_DIR
+    r = simulate_to(obj, cells, obj.n_humans, batch)
     df = r.episodes
     print()
     for metric, title, digits in TABLES:
@@ -45,7 +66,39 @@ def _run_study(obj, cfg_dict, out, claim) -> None:
     h = health.assess(obj, df)  # fallback plans, wall-clock-limited plans, episodes that did not end
     for line in h.lines():
         print(line)
-    for p in written(r):
-        print(f"wrote {p}")
-    print(f"wrote {output.write_record(out, 'study', cfg_dict, written(r))}")  # last: the study is finished
+    files = write_cells(out, batch, cells, planners, cfg_dict, h, time.perf_counter() - t0)
+    shutil.rmtree(batch)
+    print(f"wrote {len(cells)} cell folders (episodes, trajectories, actions, manifest.json) into {out}")
+    print(f"wrote {output.write_record(out, 'study', cfg_dict, files)}")  # last: the study is finished
+    print(f"  hrcsim report {out}")
     h.raise_if_degraded("study", out_dir(obj), with_manifest=False)
+
+
+def cell_config(cfg_dict: dict, cell, planner_cfg) -> dict:
+    """The config of one cell of the study: the study's, with the cell's human levels and planner."""
+    planner = dataclasses.asdict(planner_cfg) if dataclasses.is_dataclass(planner_cfg) else dict(planner_cfg)
+    return {**cfg_dict, "human": {**cfg_dict["human"], "p_follow": cell.p_follow, "p_error": cell.p_error},
+            "planner": planner}
+
+
+def write_cells(out: Path, batch: Path, cells, planners: dict, cfg_dict: dict, h, wall_s: float) -> list:
+    """Split the batch's tables into one folder per cell with its manifest; the files written."""
+    episodes = pd.read_parquet(batch / "episodes.parquet")
+    tables = {k: pd.read_parquet(batch / f"{k}.parquet") for k in ("trajectories", "actions")}
+    files = []
+    for k, cell in enumerate(cells):
+        cfg = cell_config(cfg_dict, cell, planners[cell.planner])
+        d = out / sweep_names.cell_name(cfg)
+        d.mkdir(parents=True, exist_ok=True)
+        rows = np.flatnonzero(episodes["cell"].to_numpy() == k)
+        new_row = pd.Series(np.arange(len(rows)), index=rows)  # the batch's row -> the cell's row
+        paths = [results.write_parquet(episodes.iloc[rows].reset_index(drop=True), d / "episodes.parquet")]
+        for name, t in tables.items():
+            part = t[t["row"].isin(rows)].reset_index(drop=True)
+            part["row"] = new_row.loc[part["row"].to_numpy()].to_numpy()
+            paths.append(results.write_parquet(part, d / f"{name}.parquet"))
+        ov = [f"human.p_follow={cell.p_follow}", f"human.p_error={cell.p_error}", f"planner={cell.planner}"]
+        paths.append(manifest.write(d, cfg, paths, cell=dataclasses.asdict(cell), overrides=ov,
+                                    wall_s=round(wall_s, 3), extra={"study_cell": k, **h.manifest_extra(cfg)}))
+        files += paths
+    return files
