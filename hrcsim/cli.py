@@ -220,6 +220,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None = None) -> int:
+    from hrcsim.app import progress
+
+    progress.own_terminal()  # a launcher's worker processes log their progress instead of drawing it
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in HELP:
         from hrcsim.app.configs import EXIT_CODES

@@ -211,11 +211,15 @@ def test_hydra_override_and_option_errors_exit_2(args, tmp_path):
 
 def test_an_internal_error_exits_1_and_a_user_error_2(tmp_path, monkeypatch):
     """A fault injected in the run (a bug) exits 1 through Hydra; a UserError raised there exits 2."""
+    import os
+
     from hrcsim import cli
+    from hrcsim.app import progress
     from hrcsim.app import run as app_run
     from hrcsim.errors import UserError
 
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv(progress.OWNER_ENV, str(os.getpid()))  # removed again after the test
 
     def bug(cfg):
         raise RuntimeError("injected fault")

@@ -12,12 +12,8 @@ RUN = ["run", "n_humans=50", "dynamics=event", "solver.processes=1"]
 BAR = re.compile(r"episodes:\s+\d+%.*?(\d+)/50 \[")
 
 
-def on_pty(args: list[str], timeout_s: float = 600) -> tuple[int, str]:
-    """Run ``hrcsim args`` with stdin, stdout and stderr on a new pseudo-terminal; (exit code, what it drew)."""
-    master, slave = os.openpty()
-    p = subprocess.Popen([sys.executable, "-m", "hrcsim.cli", *args], stdin=slave, stdout=slave, stderr=slave,
-                         close_fds=True)
-    os.close(slave)
+def _read(master: int, p: subprocess.Popen, timeout_s: float = 600) -> str:
+    """Everything ``p`` writes on the pseudo-terminal ``master`` until it exits."""
     chunks = []
     try:
         while True:
@@ -32,10 +28,21 @@ def on_pty(args: list[str], timeout_s: float = 600) -> tuple[int, str]:
                 chunks.append(data)
             elif p.poll() is not None:
                 break
-        rc = p.wait(timeout=timeout_s)
+        p.wait(timeout=timeout_s)
     finally:
         os.close(master)
-    return rc, b"".join(chunks).decode(errors="replace")
+    return b"".join(chunks).decode(errors="replace")
+
+
+def on_pty(args: list[str]) -> tuple[int, str]:
+    """Run ``hrcsim args`` with stdin, stdout and stderr on a new pseudo-terminal; (exit code, what it drew)."""
+    master, slave = os.openpty()
+    env = {k: v for k, v in os.environ.items() if k != "HRCSIM_PROGRESS_OWNER"}  # the command owns its terminal
+    p = subprocess.Popen([sys.executable, "-m", "hrcsim.cli", *args], stdin=slave, stdout=slave, stderr=slave,
+                         close_fds=True, env=env)
+    os.close(slave)
+    text = _read(master, p)
+    return p.returncode, text
 
 
 def test_run_on_a_terminal_draws_progress(tmp_path):
@@ -56,6 +63,18 @@ def test_run_in_a_pipe_is_quiet(tmp_path):
     assert "\r" not in p.stderr and not BAR.search(p.stderr), p.stderr  # short run, not a terminal: no bar
     assert "compiling round functions" not in p.stdout + p.stderr
     assert "makespan" in p.stdout  # the summary itself is there
+
+
+def test_a_launcher_worker_on_the_terminal_logs_instead_of_drawing(tmp_path):
+    """A process started by another hrcsim (a joblib worker, a local Ray job) does not redraw its bars."""
+    master, slave = os.openpty()
+    env = dict(os.environ, HRCSIM_PROGRESS_OWNER="1")  # the terminal is another process's
+    p = subprocess.Popen([sys.executable, "-m", "hrcsim.cli", *RUN, f"out={tmp_path / 'cell'}"], stdin=slave,
+                         stdout=slave, stderr=slave, close_fds=True, env=env)
+    os.close(slave)
+    text = _read(master, p)
+    assert p.returncode == 0, text
+    assert not BAR.search(text) and "makespan" in text
 
 
 def test_quiet_on_a_terminal_draws_nothing(tmp_path):

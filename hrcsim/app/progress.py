@@ -1,6 +1,7 @@
 """Progress of the long phases (episodes, sweep cells, replay sessions, render frames), by tqdm.
 
-Bars go to stderr. On a terminal they redraw in place (at most every ``TTY_EVERY_S``);
+Bars go to stderr. On a terminal they redraw in place (at most every ``TTY_EVERY_S``), in the
+process that owns it (``own_terminal``: the command's own, not a launcher's workers);
 when stdout is not a terminal (a log file, a pipe, a batch job) a bar writes nothing for
 its first minute and then one plain line per minute at most (``LOG_EVERY_S``), so short
 runs stay quiet and long ones leave a trace in the log. ``quiet=true`` turns them off.
@@ -32,9 +33,20 @@ def _columns(stream) -> int:
         return 0
 
 
+OWNER_ENV = "HRCSIM_PROGRESS_OWNER"  # the pid of the process whose bars own the terminal
+
+
+def own_terminal() -> None:
+    """Make this process the one that draws on the terminal, unless a parent hrcsim already is.
+
+    The processes a launcher starts (joblib workers, local Ray or submitit jobs) inherit the
+    variable, so their bars write log lines instead of redrawing over each other's."""
+    os.environ.setdefault(OWNER_ENV, str(os.getpid()))
+
+
 def interactive() -> bool:
-    """Whether progress may redraw in place: stdout is a terminal."""
-    return sys.stdout.isatty()
+    """Whether progress may redraw in place: stdout is a terminal this process owns."""
+    return sys.stdout.isatty() and os.environ.get(OWNER_ENV, str(os.getpid())) == str(os.getpid())
 
 
 class _Lines:
