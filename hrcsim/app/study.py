@@ -19,7 +19,7 @@ import pandas as pd
 
 from hrcsim.app import output
 from hrcsim.app.configs import compose_planner
-from hrcsim.app.run import claimed, out_dir, simulate_to, timing_line, written
+from hrcsim.app.run import claimed, out_dir, simulate_to, timing_line
 from hrcsim.paper import cells as paper_cells
 from hrcsim.paper import sweep as sweep_names
 from hrcsim.run import health, manifest, results
