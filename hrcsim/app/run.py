@@ -2,27 +2,33 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
 from hrcsim import stats
-from hrcsim.app import output
+from hrcsim.app import output, progress
 from hrcsim.app.configs import prepare
 from hrcsim.config import shard_span
 from hrcsim.model import task
 from hrcsim.run import health, manifest, population, results, simulate
 
-SUMMARY_METRICS = ("n_human_errors", "n_assigned_to_human", "n_assigned_to_robot", "makespan")
+# metric -> (its unit, digits): counts per episode, or seconds of sim time
+SUMMARY_METRICS = {
+    "n_human_errors": ("errors", 2),
+    "n_assigned_to_human": ("subtasks", 2),
+    "n_assigned_to_robot": ("subtasks", 2),
+    "makespan": ("s", 1),
+}
 
 
-def progress(done, total, elapsed):
-    """One progress line on stderr: episodes done, rate and ETA."""
-    rate = done / elapsed if elapsed > 0 else float("nan")
-    eta = (total - done) / rate if rate > 0 else float("nan")
-    print(f"  {done}/{total} episodes, {rate:.1f} episodes/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+def summary_lines(df) -> list[str]:
+    """The run's summary: per metric, ``mean [95% CI] unit`` over the episodes."""
+    lines = [f"  {'mean [95% CI] of ' + str(len(df)) + ' episodes':22s}"]
+    for metric, (unit, digits) in SUMMARY_METRICS.items():
+        lines.append(f"  {metric:22s} {stats.fmt_ci(df[metric], digits)} {unit}")
+    return lines
 
 
 def timing_line(r) -> str:
@@ -67,9 +73,10 @@ def job_overrides() -> list[str]:
 
 
 def simulate_to(obj, cells, n, out: Path, table=None):
-    """``simulate`` streaming its records to ``out`` (``table``: only these episodes)."""
+    """``simulate`` streaming its records to ``out``, with a progress bar of its episodes (``table``: only these episodes)."""
     out.mkdir(parents=True, exist_ok=True)
-    return simulate.simulate(obj, cells, n, progress=None if obj.quiet else progress, stream=out, table=table)
+    with progress.Episodes(quiet=obj.quiet) as bar:
+        return simulate.simulate(obj, cells, n, progress=bar, stream=out, table=table)
 
 
 def shard_record(obj) -> dict:
@@ -141,8 +148,8 @@ def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
               f"(hrcsim merge joins the {part['k']} shards)")
     r = simulate_to(obj, [cell], obj.n_humans, out, table)
     df = r.episodes
-    for metric in SUMMARY_METRICS:
-        print(f"  {metric:22s} {stats.fmt_ci(df[metric])}")
+    for line in summary_lines(df):
+        print(line)
     counts = df.status.value_counts()
     print("  status: " + ", ".join(f"{s}={int(counts.get(s, 0))}" for s in (*task.STATUS_NAMES[1:], health.STATUS_ROUND_CAP)))
     print("  " + timing_line(r))
@@ -171,7 +178,8 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
         f"patterns={list(obj.population.patterns)}, N={obj.n_humans} per pattern, robot.durations="
         f"{obj.robot.durations}, seed={obj.seed}"
     )
-    episodes, traj, cmp = compare.run(obj, obj.planner, progress=None if obj.quiet else progress)
+    with progress.Episodes(quiet=obj.quiet) as bar:
+        episodes, traj, cmp = compare.run(obj, obj.planner, progress=bar)
     table = compare.markdown(cmp)
     print(table)
     failed = compare.failures(cmp)

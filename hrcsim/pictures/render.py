@@ -815,11 +815,12 @@ class Mp4Writer:
 
 def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out: Path, backend: str = "",
                    robot_speed: float | None = None, red_light_zone_m: float | None = None,
-                   trace=None) -> Pictures:
+                   trace=None, progress=None) -> Pictures:
     """Draw one episode into ``frames/*.png``, ``room.gif`` and ``room.mp4`` (``render.frames`` / ``render.gif``).
 
     ``trace``: the episode's recorded MJX positions (``trace.MjxTrace``, ``dynamics=mjx``); without
-    one the motion is the log replayed through the room (``Playback``).
+    one the motion is the log replayed through the room (``Playback``). ``progress``: None, or a
+    callable called once with the number of frames, then with no argument after each frame.
     """
     from PIL import Image
 
@@ -842,6 +843,8 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
     if rcfg.gif:
         out.mkdir(parents=True, exist_ok=True)
         mp4 = Mp4Writer(out / "room.mp4", float(rcfg.fps))
+    if progress is not None:
+        progress(len(times))
     try:
         with RoomRenderer(room, target, int(rcfg.height)) as ren:
             for i, (t, qpos, light) in enumerate(replay.run(times)):
@@ -858,6 +861,8 @@ def render_episode(actions, target, scenario_cfg, human_speed: float, rcfg, out:
                     mp4.append(img)
                     # Palette images (what the GIF stores anyway) hold a third of the memory of RGB.
                     images.append(img.convert("P", palette=Image.Palette.ADAPTIVE))
+                if progress is not None:
+                    progress()
     finally:
         if mp4 is not None:
             mp4.close()
