@@ -364,6 +364,7 @@ KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
+FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 KINEMATICS = ("room", "nominal")
 
 # Sizes: each bound says what grows with the key, so a typo fails here rather than in an allocation.
@@ -585,6 +586,11 @@ class PlannerConfig:
         "of them; needed = only those the schedule starts before the robot's first action ends (+ assign_lag_s)",
     )
     assign_lag_s: float = param(0.0, NONNEG, "assign_when=needed: the margin after the robot's first action, s")
+    first_action: str = param(
+        "shortest", OneOf(FIRST_ACTION), "which action the robot starts now when several makespan-optimal "
+        "schedules differ in it: shortest = the shortest one; human_assigned = a subtask the human assigned to "
+        "the robot first, then the shortest (the study robot's serving rate, docs/model.md)",
+    )
     fixed_allocation: str = param(
         "spec", OneOf(FIXED_ALLOCATION), "the allocation of a non-adaptive planner: spec = SPEC §6's costs with the "
         "fixed p_f, p_e; reference = the 2022 code's non-adaptive block (t_h; t_r (1 + x_human); no error term)",
@@ -658,6 +664,9 @@ class PopulationConfig:
                                       "rate (calibrated by simulation, docs/study.md); 0: the rates as measured")
     follow_logit_shift: float = param(0.0, FINITE, "kind=study: added to the logit of every fitted p_follow "
                                       "(calibrated by simulation, docs/study.md); 0: as measured")
+    start_delay: bool = param(False, BOOL, "kind=study: each simulated human makes its first decision as long "
+                              "after the start as its real session's human did (fit.session_rates start_delay_s); "
+                              "false: at t = 0 (SPEC §7)")
 
 
 @dataclass

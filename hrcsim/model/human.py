@@ -28,6 +28,9 @@ class HumanParams(NamedTuple):
     # of the episode, later while the robot has no human-assigned subtask waiting, while it has one]
     # (the study human, docs/study.md).
     p_assign: jax.Array
+    # Time of the human's first decision, s after the episode's start (0 in SPEC; the study
+    # population's measured start delay, docs/study.md). Until then nobody acts.
+    start_s: jax.Array
 
 
 class HumanConstants(NamedTuple):

@@ -107,6 +107,7 @@ KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
+FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,9 @@ class Rules:
     pending corrections add to the robot's load in the allocation.
     ``reference_fixed``: a non-adaptive decision's allocation is the 2022 code's
     non-adaptive block (human t_h, robot t_r (1 + x_human), no p_e term).
+    ``first_action``: the tie-break among makespan-optimal schedules for the
+    robot's first action (shortest; human_assigned: a subtask the human
+    assigned first, then the shortest).
     """
 
     keep_startable: str = "no_correction"
@@ -131,12 +135,13 @@ class Rules:
     assign_lag_s: float = 0.0
     release_on_selection: bool = False
     reference_fixed: bool = False
+    first_action: str = "shortest"
 
     def key(self) -> bytes:
         return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
                 f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
                 f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}"
-                f"{int(self.reference_fixed)}").encode()
+                f"{int(self.reference_fixed)}{FIRST_ACTION.index(self.first_action)}").encode()
 
 
 DEFAULT_RULES = Rules()
@@ -154,6 +159,7 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         assign_when=str(getattr(planner_cfg, "assign_when", d.assign_when)),
         assign_lag_s=float(getattr(planner_cfg, "assign_lag_s", d.assign_lag_s)),
         release_on_selection=bool(release_on_selection),
+        first_action=str(getattr(planner_cfg, "first_action", d.first_action)),
     )
     if r.assign_when not in ASSIGN_WHEN:
         raise ValueError(f"planner.assign_when={r.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
@@ -161,6 +167,8 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         raise ValueError(f"planner.keep_startable={r.keep_startable!r}: allowed: {list(KEEP_STARTABLE)}")
     if r.robot_switch not in ROBOT_SWITCH:
         raise ValueError(f"planner.robot_switch={r.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
+    if r.first_action not in FIRST_ACTION:
+        raise ValueError(f"planner.first_action={r.first_action!r}: allowed: {list(FIRST_ACTION)}")
     return r
 
 
@@ -484,8 +492,15 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     makespan = m.new_int_var(inst.busy_end, horizon, "makespan")
     m.add_max_equality(makespan, [inst.busy_end] + list(e.values()) + list(ee.values()))
     # Tie-break among makespan-optimal schedules: the shortest first robot
-    # action (the robot decides again soonest), then the lowest rank in V.
-    tie = {k: int(inst.dr[k[1]]) * len(v) + r for r, k in enumerate(v)}
+    # action (the robot decides again soonest), then the lowest rank in V;
+    # with first_action=human_assigned a subtask the human assigned comes before both.
+    own = {k: int(not (k[0] == "place" and inst.state[k[1]] == task.ASSIGNED_ROBOT_CORRECT)) for k in v}
+    if inst.rules.first_action == "human_assigned":
+        tie = {k: (own[k] * (int(inst.dr.max()) + 1) + int(inst.dr[k[1]])) * len(v) + r for r, k in enumerate(v)}
+    elif inst.rules.first_action == "shortest_then_assigned":
+        tie = {k: (int(inst.dr[k[1]]) * 2 + own[k]) * len(v) + r for r, k in enumerate(v)}
+    else:
+        tie = {k: int(inst.dr[k[1]]) * len(v) + r for r, k in enumerate(v)}
     m.minimize((max(tie.values(), default=0) + 1) * makespan + sum(tie[k] * b for k, b in first.items()))
 
     solver = _solver(params, SCHEDULE_LINEARIZATION_LEVEL)
@@ -613,7 +628,7 @@ def schedule_key(inst: Instance, q: np.ndarray) -> bytes:
     used = inst.in_i | inst.corr
     parts = (np.asarray(q, np.int8), inst.in_i, inst.corr, inst.human_busy, inst.startable, inst.pred_taken,
              np.asarray(inst.state, np.int8), np.where(used, inst.dh, 0), np.where(used, inst.dr, 0),
-             np.asarray([inst.busy_end], np.int64))
+             np.asarray([inst.busy_end, FIRST_ACTION.index(inst.rules.first_action)], np.int64))
     return b"".join(np.ascontiguousarray(x).tobytes() for x in parts)
 
 

@@ -86,7 +86,7 @@ class Engine:
         zf = jnp.float32(0.0)
         d = self.n_traj
         return EpisodeState(
-            t=zf,
+            t=ep.human.start_s.astype(jnp.float32),  # the human's first decision (0 but for a start delay)
             status=jnp.int32(task.RUNNING),
             key=ep.key,
             spot_state=jnp.full(task.N_SPOTS, task.INITIAL, jnp.int32),

@@ -16,6 +16,10 @@ synthetic human (SPEC §4):
   model has no action for, is reported separately as ``remove_rate``).
 * ``speed``: an effective walking speed from the logged round-trip distances
   and the time since the human's previous event; see ``session_speed``.
+* ``start_delay_s``: when the human made its first decision, from the
+  session's start (its first event's ``decision_times``): the participants
+  took a median 138 s (dev) before their first action, which the SPEC
+  episode, starting with a decision at t = 0, lacks.
 
 ``sample_humans`` resamples whole sessions of a pattern (keeping the
 correlation of the three parameters) with a small Gaussian jitter.
@@ -194,6 +198,7 @@ def session_rates(frames: StudyFrames) -> pd.DataFrame:
             "remove_rate": n_remove / own if own else np.nan,
             "speed": speed,
             "speed_trips": n_trips,
+            "start_delay_s": float(decide[0] - task.t_experiment_start) if len(decide) else float("nan"),
             "oep": oep(e["t_norm"].to_numpy(float), e["p_f"].to_numpy(float)) if len(e) > 3 else np.nan,
         })
     df = pd.DataFrame(rows)
@@ -248,6 +253,7 @@ def session_humans(rates: pd.DataFrame, assign_shift: float = 0.0, follow_shift:
             vals[idx] = [_shrunk(int(k), int(n), pooled) for k, n in zip(sub[k_col], sub[n_col])]
         out[name] = vals
     out["speed"] = rates["speed"].fillna(rates.groupby("pattern")["speed"].transform("mean"))
+    out["start_delay_s"] = rates["start_delay_s"].fillna(rates.groupby("pattern")["start_delay_s"].transform("mean"))
     for name in ASSIGN_RATES:
         out[name] = shift_logit(out[name], assign_shift)
     out["p_follow"] = shift_logit(out["p_follow"], follow_shift)
@@ -274,7 +280,7 @@ def fit_population(study_frames: StudyFrames, ids=None, assign_shift: float = 0.
         if sub.empty:
             continue
         r = rates[rates["pattern"] == pat]
-        sessions = sub[["id", "task", *STUDY_PARAMS]].copy()
+        sessions = sub[["id", "task", *STUDY_PARAMS, "start_delay_s"]].copy()
         sessions["assign_rate"] = r["assign_rate"].to_numpy()
         sessions["follow_fraction"] = r["follow_fraction"].to_numpy()
         fit["patterns"][pat] = {
