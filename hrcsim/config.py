@@ -523,6 +523,11 @@ class RobotConfig:
     sa_dwell_s: float = param(10.0, NONNEG, "time the robot spends at the shared area per action (red light on), s")
     waits_for_first_action: bool = param(True, BOOL, "wait for the human's first action before the first plan "
                                          "(the study robot); false: plan at t = 0")
+    first_plan_after: str = param(
+        "action", OneOf(("action", "own_move")), "with waits_for_first_action: which human decision starts the "
+        "first plan: action = any; own_move = any but an assignment to the robot (the study robot's code woke on "
+        "the human's first own selection, docs/model.md), so the human may assign first",
+    )
     plan_time_s: float = param(0.0, NONNEG, "simulated seconds each plan takes before the robot's action starts "
                                "(the 2022 code counted its solver's wall time; dynamics=event only)")
 

@@ -66,6 +66,8 @@ class Engine:
             str(getattr(est_cfg, "wrong_assign_class", "assign"))]
         self.error_at_selection = str(getattr(est_cfg, "error_observed_at", "placement")) == "selection"
         self.waits_first = True if robot_cfg is None else bool(getattr(robot_cfg, "waits_for_first_action", True))
+        # The study robot's code: its first plan waits through the human's assignments to it.
+        self.first_plan_own = str(getattr(robot_cfg, "first_plan_after", "action")) == "own_move"
         self.shared_stock = bool(getattr(scenario, "shared_stock", False))
         self.release_on_selection = bool(getattr(scenario, "release_on_selection", False))
         # The 2022 code: a correction is finished when selected; its spot is free from the return's start.
@@ -201,7 +203,9 @@ class Engine:
         stock = s.human_stock - jnp.where(is_place, jax.nn.one_hot(jnp.maximum(color, 0), task.N_COLORS, dtype=jnp.int32), 0)
 
         phys, start = self.dyn.human_starts(ep, s, act, spot, color, k_dur)
-        wake = (s.r_phase == R_WAIT_FIRST) | (s.r_phase == R_IDLE)
+        wake = ~none & ((s.r_phase == R_WAIT_FIRST) | (s.r_phase == R_IDLE))
+        if self.first_plan_own:  # an assignment does not start the first plan; anything else does (waiting too)
+            wake = jnp.where(s.r_phase == R_WAIT_FIRST, act != task.H_ASSIGN, wake)
         n = s.n._replace(
             assigned_to_robot=s.n.assigned_to_robot + (act == task.H_ASSIGN),
             wrong_assignments=s.n.wrong_assignments + ((act == task.H_ASSIGN) & ch.wrong),
@@ -222,7 +226,7 @@ class Engine:
             p_follow=p_follow,
             p_error=p_error,
             drifted=s.drifted | drift_now,
-            r_phase=jnp.where(~none & wake, R_NEEDS_PLAN, s.r_phase),
+            r_phase=jnp.where(wake, R_NEEDS_PLAN, s.r_phase),
             belief=belief,
             n=n,
             h_travel=s.h_travel + start.travel_m,

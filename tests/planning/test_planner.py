@@ -422,6 +422,40 @@ def test_first_robot_action_tie_break(scen):
     assert plan.makespan == pytest.approx(d.t_r[slow] + d.t_r[fast])
 
 
+@pytest.mark.parametrize("rule, second_assigned, expect", [
+    ("shortest", False, "fast"), ("shortest", True, "fast"),
+    ("human_assigned", False, "slow"), ("human_assigned", True, "second"),
+    ("shortest_then_assigned", False, "fast"), ("shortest_then_assigned", True, "second"),
+])
+def test_first_action_rule_among_equal_makespans(scen, rule, second_assigned, expect):
+    """planner.first_action: which of three robot-only last spots (the same makespan in any order) the
+    robot starts. The slow one and (optionally) the second fast one were assigned to it by the human."""
+    t_r = scen.robot_spot_plan()
+    last = [w * task.SPOTS_PER_WORKSPACE + task.SPOTS_PER_WORKSPACE - 1 for w in range(task.N_WORKSPACES)]
+    fast = sorted(j for j in last if t_r[j] == t_r[last].min())
+    slow = [j for j in last if t_r[j] > t_r[last].min()]
+    assert len(fast) >= 2 and slow, "pattern B has two near and one far last spot"
+    spots = {"fast": fast[0], "second": fast[1], "slow": slow[0]}
+    state = np.full(task.N_SPOTS, task.PLACED_CORRECT)
+    state[list(spots.values())] = task.INITIAL
+    state[spots["slow"]] = task.ASSIGNED_ROBOT_CORRECT
+    if second_assigned:
+        state[spots["second"]] = task.ASSIGNED_ROBOT_CORRECT
+    human_can = np.ones(task.N_SPOTS, bool)
+    human_can[list(spots.values())] = False  # all three are the robot's; only their order is free
+    d = dataclasses.replace(_crafted(scen, state, first_action=rule), human_can=human_can)
+    plan = _planner().plan(d)
+    assert plan.spot == spots[expect]
+    assert plan.action == (task.R_DO_ASSIGNED if state[plan.spot] == task.ASSIGNED_ROBOT_CORRECT else task.R_DO)
+    assert plan.makespan == pytest.approx(sum(t_r[list(spots.values())]))
+    # The rule is part of both cache keys (the default leaves the keys as they were).
+    default = dataclasses.replace(d, rules=P.Rules())
+    q = P.allocate(d, SCALE)
+    same_schedule_key = P.schedule_key(P.prepare(d, SCALE), q) == P.schedule_key(P.prepare(default, SCALE), q)
+    assert same_schedule_key == (rule == "shortest")
+    assert (P.cache_key(d, SCALE) == P.cache_key(default, SCALE)) == (rule == "shortest")
+
+
 # --- no-good retries and the fallback ----------------------------------------------------
 
 

@@ -215,3 +215,43 @@ def test_sim2022_human_never_reaches_its_table_while_the_robot_is_at_its_own():
         for lo, hi in list(zip(rob.pass_start, rob.pass_end)) + list(zip(rob.sa_start, rob.sa_end)):
             assert not ((ends > lo + 1e-4) & (ends < hi - 1e-4)).any(), (ep, lo, hi)
     assert r.episodes.human_red_wait_s.sum() > 0  # the rule did hold some humans back
+
+
+def test_a_start_delay_shifts_the_whole_episode():
+    """HumanParams.start_s: nobody acts before the human's first decision; with the robot waiting for it
+    the episode is the same one, later by the delay."""
+    cfg = compose_cfg("dynamics=event", "solver.processes=1", "human.p_follow=0.6", "human.p_error=0.2")
+    base = population.cell_from_config(cfg.human, cfg.planner)
+    delay = 137.5
+    r0 = simulate.simulate(cfg, [base], 6)
+    r1 = simulate.simulate(cfg, [population.Cell(**{**base.__dict__, "start_s": delay})], 6)
+    e0, e1 = r0.episodes, r1.episodes
+    assert (e0.status == "done").all() and (e1.status == "done").all()
+    np.testing.assert_allclose(e1.makespan - e0.makespan, delay, atol=0.05)
+    for col in ("n_assigned_to_human", "n_assigned_to_robot", "n_human_errors", "n_decisions"):
+        assert (e0[col].to_numpy() == e1[col].to_numpy()).all(), col
+    assert r1.actions.t_start.min() >= delay and r0.actions.t_start.min() == 0
+
+
+@pytest.mark.parametrize("first_plan_after", ["action", "own_move"])
+def test_the_robots_first_plan_waits_through_the_humans_assignments(first_plan_after):
+    """robot.first_plan_after=own_move (the study robot's code): a human that opens with assignments to
+    the robot gets no plan before its first other decision; with `action` the robot plans at the first."""
+    cfg = compose_cfg("dynamics=event", "solver.processes=1", f"robot.first_plan_after={first_plan_after}")
+    base = population.cell_from_config(cfg.human, cfg.planner)
+    cell = population.Cell(**{**base.__dict__, "p_assign_first": 1.0, "p_assign": 0.9, "p_assign_queued": 0.9})
+    r = simulate.simulate(cfg, [cell], 8)
+    assert (r.episodes.status == "done").all()
+    opened = 0
+    for _, g in r.actions.groupby("row"):
+        hum, rob = g[g.agent == 0], g[g.agent == 1]
+        assert hum.sort_values("t_start").act.iloc[0] == task.H_ASSIGN
+        first_plan = rob.t_start.min()
+        other = hum[hum.act != task.H_ASSIGN].t_start.min()
+        if first_plan_after == "own_move":
+            assert first_plan >= other
+            opened += int((hum.t_start < first_plan).sum() >= 2)
+        else:
+            assert first_plan == hum.t_start.min()
+    if first_plan_after == "own_move":
+        assert opened > 0, "some humans assigned twice or more before the robot's first plan"

@@ -144,3 +144,27 @@ def test_shifted_fit_raises_every_assignment_rate(dev):
     for p in ("p_assign_first", "p_assign_empty", "p_assign_queued"):
         assert (up[p] >= base[p]).all() and (up[p] > base[p]).any()
     np.testing.assert_array_equal(up["p_follow"], base["p_follow"])
+
+
+@needs_dev
+def test_start_delay_is_the_first_decision_after_the_sessions_start(dev):
+    """start_delay_s: the human's first decision (its first event less its action time), from the start."""
+    from hrcsim.userstudy import compare, fit
+
+    r = session_rates(dev)
+    first = dev.human_actions.sort_values("seq").groupby(["id", "task"]).head(1).set_index(["id", "task"])
+    start = dev.tasks.set_index(["id", "task"]).t_experiment_start
+    r = r.set_index(["id", "task"])
+    first_event = first.t - start.loc[first.index]
+    delay = r.loc[first.index, "start_delay_s"]
+    assert (delay >= 0).all() and (delay <= first_event + 1e-9).all()
+    assigned = first.type.isin(fit.OWN_ASSIGN)
+    np.testing.assert_allclose(delay[assigned], np.maximum(0.0, first_event[assigned] - fit.ASSIGN_TIME_S))
+    # population.start_delay puts each session's delay on its simulated humans, else 0.
+    from hrcsim.config import PlannerConfig
+
+    f = fit_population(dev)
+    on = compare.cells_for(f, "B", 4, PlannerConfig(), start_delay=True)
+    off = compare.cells_for(f, "B", 4, PlannerConfig())
+    np.testing.assert_allclose([c.start_s for c in on], f["patterns"]["B"]["sessions"]["start_delay_s"][:4])
+    assert all(c.start_s == 0.0 for c in off)
