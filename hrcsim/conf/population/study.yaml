@@ -1,15 +1,29 @@
 # @package _global_
 # Humans fitted to the real study's dev sessions, per pattern; the simulated
-# robot runs at the real robot's measured action times and learns on the real
-# robot's belief grid (docs/study.md).
+# robot runs at the real robot's measured action times, learns on the real
+# robot's belief grid and plans by the real robot's rules where its code
+# differs from SPEC (docs/study.md, docs/model.md).
 population:
   kind: study
   # logit shift of the fitted assignment rates, calibrated by simulation on the
   # dev split (docs/study.md, "Calibration"); p_follow as measured
   assign_logit_shift: 1.0
   follow_logit_shift: 0.0
+  # each human's first decision as long after the start as in its real session
+  start_delay: true
 robot:
   durations: measured
+  # the study robot's first plan waited for the human's first own selection
+  # (its human_v2.py: wait_human ends on a 'Human' box state), not for an assignment
+  first_plan_after: own_move
+planner:
+  # the study robot's allocation (its planner.py): the robot side pays t_r p_f for
+  # a spot assigned to the human, and corrections are not part of either load
+  robot_switch: tr_pf
+  correction_load: false
+  # among makespan-optimal schedules, a subtask the human assigned first
+  # (the real robot served it next in 73 % of cases; docs/study.md)
+  first_action: human_assigned
 human:
   # the dev sessions' median time from the human's previous event to an
   # assignment to the robot (hrcsim.userstudy.fit.assign_gap_s)
