@@ -72,6 +72,25 @@ def assign_gap_s(frames: StudyFrames) -> float:
     return float(np.median(gaps))
 
 
+ROBOT_PLACE = ("Robot", "Assigned_to_Robot", "Human_by_Robot")  # the robot's placements
+ROBOT_TABLE_BY_TRAVEL = {4.0: "RT1", 12.0: "RT2"}  # logged round trip (m) -> robot table (README §3)
+
+
+def robot_action_means(frames: StudyFrames) -> dict:
+    """The real robot's mean action time by robot table, and of a return, s (``robot.measured_s``).
+
+    The simulated robot takes one fixed time per action; the mean, not the
+    median, makes its summed time (the makespan) right on average.
+    """
+    r = frames.robot_actions
+    timed = r[r["action_time"] > 0]
+    place = timed[timed["type"].isin(ROBOT_PLACE)]
+    out = {table: float(place.loc[place["travel_distance"] == d, "action_time"].mean())
+           for d, table in ROBOT_TABLE_BY_TRAVEL.items()}
+    out["return"] = float(timed.loc[timed["type"] == "Return", "action_time"].mean())
+    return out
+
+
 def g_assign(p_follow) -> np.ndarray:
     """SPEC §4's probability that an own move is an assignment to the robot."""
     return np.polyval(ASSIGN_POLY, np.asarray(p_follow, dtype=float))

@@ -168,3 +168,19 @@ def test_start_delay_is_the_first_decision_after_the_sessions_start(dev):
     off = compare.cells_for(f, "B", 4, PlannerConfig())
     np.testing.assert_allclose([c.start_s for c in on], f["patterns"]["B"]["sessions"]["start_delay_s"][:4])
     assert all(c.start_s == 0.0 for c in off)
+
+
+@needs_dev
+def test_study_robot_times_are_the_logged_means(dev):
+    from omegaconf import OmegaConf
+
+    from hrcsim.config import conf_dir
+    from hrcsim.userstudy import fit
+
+    means = fit.robot_action_means(dev)
+    r = dev.robot_actions
+    near = r[r.type.isin(fit.ROBOT_PLACE) & (r.travel_distance == 4.0)].action_time
+    assert means["RT1"] == pytest.approx(near.mean()) and means["RT1"] > near.median()
+    study = OmegaConf.load(f"{conf_dir()}/population/study.yaml")
+    for k, v in means.items():
+        assert study.robot.measured_s[k] == pytest.approx(v, abs=0.05), k

@@ -13,6 +13,10 @@ population:
   start_delay: true
 robot:
   durations: measured
+  # the real robot's mean action times (hrcsim.userstudy.fit.robot_action_means; the
+  # default measured_s are its medians): a fixed time per action then gives the
+  # real mean makespan
+  measured_s: {RT1: 148.8, RT2: 162.2, return: 173.0}
   # the study robot's first plan waited for the human's first own selection
   # (its human_v2.py: wait_human ends on a 'Human' box state), not for an assignment
   first_plan_after: own_move
