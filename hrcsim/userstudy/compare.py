@@ -117,6 +117,32 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     return episodes, traj, compare(episodes, rates)
 
 
+SHIFT_GRID = (0.5, 1.0, 1.5)  # assign_logit_shift values tried by ``calibrate_shift``
+
+
+def calibration_score(cmp: pd.DataFrame) -> tuple[int, float]:
+    """How well a comparison fits: passing checks, then minus the summed |simulated - real| mean
+    distance in real sds over the counts and oep (higher is better)."""
+    d = (cmp.sim_mean - cmp.real_mean).abs() / cmp.real_sd
+    return int(cmp.passes.sum()), -float(d[cmp.metric != "makespan"].sum())
+
+
+def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID) -> tuple[float, dict]:
+    """The ``population.assign_logit_shift`` of ``shifts`` whose simulated humans, fitted on
+    ``fit_ids``, best match the same sessions (``calibration_score``); and every shift's score.
+
+    A held-out check calibrates on its training sessions only, so the shift does not leak the
+    held-out fold (docs/study.md).
+    """
+    scores = {}
+    for shift in shifts:
+        c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=float(shift)))
+        _, _, cmp = run(c, planner_cfg, fit_ids=fit_ids, check_ids=fit_ids)
+        scores[float(shift)] = calibration_score(cmp)
+    best = max(scores, key=lambda k: scores[k])
+    return best, scores
+
+
 def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:
     """Per pattern and compared metric: simulated and real mean, sd, median; the real mean's 95% t
     interval and whether the simulated mean is inside it; a two-sample KS test (simulated vs real)

@@ -55,6 +55,8 @@ def test_failures_name_the_statistic_and_the_reason():
 @pytest.mark.slow
 def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
     """A 3-fold split of the dev participants: humans fitted on two folds, compared with the third."""
+    import dataclasses
+
     import numpy as np
 
     from hrcsim.app import configs
@@ -66,7 +68,11 @@ def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
                                            "solver.processes=1", f"population.data={DEV}"]))
     for k in range(3):
         train, test = ids[folds != k], ids[folds == k]
-        _, _, cmp = compare.run(obj, obj.planner, fit_ids=train, check_ids=test)
+        # The shift is calibrated on the training sessions only (two grid values keep the test short).
+        shift, scores = compare.calibrate_shift(obj, obj.planner, fit_ids=train, shifts=compare.SHIFT_GRID[1:])
+        assert set(scores) == set(compare.SHIFT_GRID[1:]) and scores[shift] == max(scores.values())
+        fold = dataclasses.replace(obj, population=dataclasses.replace(obj.population, assign_logit_shift=shift))
+        _, _, cmp = compare.run(fold, fold.planner, fit_ids=train, check_ids=test)
         n_test = frames.tasks[frames.tasks["id"].isin(test)].groupby("pattern").size()
         for pat, g in cmp.groupby("pattern"):
             assert (g.n_real == n_test[pat]).all()

@@ -6,8 +6,8 @@
 population:
   kind: study
   # logit shift of the fitted assignment rates, calibrated by simulation on the
-  # dev split (docs/study.md, "Calibration"); p_follow as measured
-  assign_logit_shift: 1.0
+  # dev split (compare.calibrate_shift; docs/study.md, "Calibration"); p_follow as measured
+  assign_logit_shift: 1.5
   follow_logit_shift: 0.0
   # each human's first decision as long after the start as in its real session
   start_delay: true
