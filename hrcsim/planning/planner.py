@@ -123,8 +123,7 @@ class Rules:
     ``reference_fixed``: a non-adaptive decision's allocation is the 2022 code's
     non-adaptive block (human t_h, robot t_r (1 + x_human), no p_e term).
     ``first_action``: the tie-break among makespan-optimal schedules for the
-    robot's first action (shortest; human_assigned: a subtask the human
-    assigned first, then the shortest).
+    robot's first action (``first_action_ties``).
     """
 
     keep_startable: str = "no_correction"
@@ -435,6 +434,23 @@ def allocate(
     return q
 
 
+def first_action_ties(inst: Instance, v: list) -> dict:
+    """Tie-break weights of the robot's candidate first actions V (lower wins among makespan-optimal
+    schedules), by ``Rules.first_action``.
+
+    shortest: the shortest action (the robot decides again soonest), then the lowest rank in V;
+    human_assigned: a subtask the human assigned to the robot before any other, then as shortest;
+    shortest_then_assigned: the shortest, among equally short ones a human-assigned one, then rank.
+    """
+    n = len(v)
+    own = {k: int(not (k[0] == "place" and inst.state[k[1]] == task.ASSIGNED_ROBOT_CORRECT)) for k in v}
+    if inst.rules.first_action == "human_assigned":
+        return {k: (own[k] * (int(inst.dr.max()) + 1) + int(inst.dr[k[1]])) * n + r for r, k in enumerate(v)}
+    if inst.rules.first_action == "shortest_then_assigned":
+        return {k: (int(inst.dr[k[1]]) * 2 + own[k]) * n + r for r, k in enumerate(v)}
+    return {k: int(inst.dr[k[1]]) * n + r for r, k in enumerate(v)}
+
+
 def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Schedule]:
     """Solve the scheduling model for allocation q; None when no schedule was found."""
     q = np.asarray(q)
@@ -491,16 +507,7 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
 
     makespan = m.new_int_var(inst.busy_end, horizon, "makespan")
     m.add_max_equality(makespan, [inst.busy_end] + list(e.values()) + list(ee.values()))
-    # Tie-break among makespan-optimal schedules: the shortest first robot
-    # action (the robot decides again soonest), then the lowest rank in V;
-    # with first_action=human_assigned a subtask the human assigned comes before both.
-    own = {k: int(not (k[0] == "place" and inst.state[k[1]] == task.ASSIGNED_ROBOT_CORRECT)) for k in v}
-    if inst.rules.first_action == "human_assigned":
-        tie = {k: (own[k] * (int(inst.dr.max()) + 1) + int(inst.dr[k[1]])) * len(v) + r for r, k in enumerate(v)}
-    elif inst.rules.first_action == "shortest_then_assigned":
-        tie = {k: (int(inst.dr[k[1]]) * 2 + own[k]) * len(v) + r for r, k in enumerate(v)}
-    else:
-        tie = {k: int(inst.dr[k[1]]) * len(v) + r for r, k in enumerate(v)}
+    tie = first_action_ties(inst, v)
     m.minimize((max(tie.values(), default=0) + 1) * makespan + sum(tie[k] * b for k, b in first.items()))
 
     solver = _solver(params, SCHEDULE_LINEARIZATION_LEVEL)
