@@ -447,6 +447,7 @@ def test_first_action_rule_among_equal_makespans(scen, rule, second_assigned, ex
     d = dataclasses.replace(_crafted(scen, state, first_action=rule), human_can=human_can)
     plan = _planner().plan(d)
     assert plan.spot == spots[expect]
+    assert P.Planner(SolverConfig(cache=False, build="reference")).plan(d).spot == plan.spot  # both model builds
     assert plan.action == (task.R_DO_ASSIGNED if state[plan.spot] == task.ASSIGNED_ROBOT_CORRECT else task.R_DO)
     assert plan.makespan == pytest.approx(sum(t_r[list(spots.values())]))
     # The rule is part of both cache keys (the default leaves the keys as they were).
