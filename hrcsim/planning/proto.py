@@ -344,7 +344,7 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     exprs += [_expr(x) for x in e.values()]
     exprs += [_expr(x) for x in ee.values()]
     lm.exprs.extend(exprs)
-    tie = {k: dr[k[1]] * len(v) + r for r, k in enumerate(v)}
+    tie = pm.first_action_ties(inst, v)  # the reference build's tie-break (planner.first_action)
     t = {b: tie[k] for k, b in first.items()}
     t[mk] = max(tie.values(), default=0) + 1
     _objective(p, t)

@@ -38,16 +38,17 @@ def study_dir(cfg) -> str:
     return cfg.population.data or str(study_data.default_study_dir() / "dev")
 
 
-def cells_for(fit: dict, pattern: str, n: int, planner_cfg) -> list[population.Cell]:
+def cells_for(fit: dict, pattern: str, n: int, planner_cfg, start_delay: bool = False) -> list[population.Cell]:
     """n synthetic humans for one pattern: the pattern's fitted sessions in turn (episode i: session i mod S).
 
     Each real session's fitted human (``study_population.session_humans``) is
     simulated n / S times, so the simulated sample weighs every session
     alike, as the real sample does. The episodes' PRNG streams come from the run's seed.
+    ``start_delay``: each human's first decision comes at its session's ``start_delay_s``.
     """
     sessions = fit["patterns"][pattern]["sessions"]
     n_s = fit["patterns"][pattern]["n_sessions"]
-    col = {p: np.asarray(sessions[p], float) for p in study_population.STUDY_PARAMS}
+    col = {p: np.asarray(sessions[p], float) for p in (*study_population.STUDY_PARAMS, "start_delay_s")}
     cells = []
     for i in range(n):
         j = i % n_s
@@ -62,6 +63,7 @@ def cells_for(fit: dict, pattern: str, n: int, planner_cfg) -> list[population.C
             p_assign_first=float(col["p_assign_first"][j]),
             p_assign=float(col["p_assign_empty"][j]),
             p_assign_queued=float(col["p_assign_queued"][j]),
+            start_s=float(max(col["start_delay_s"][j], 0.0)) if start_delay else 0.0,
         ))
     return cells
 
@@ -96,7 +98,7 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     offset = 0
     for pattern in cfg.population.patterns:
         pcfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, pattern=pattern))
-        cells = cells_for(fit, pattern, int(cfg.n_humans), planner_cfg)
+        cells = cells_for(fit, pattern, int(cfg.n_humans), planner_cfg, bool(pop.start_delay))
         table = population.individuals(cells)
         r = simulate.simulate(pcfg, cells, progress=progress, table=table)
         e = r.episodes.copy()
@@ -113,6 +115,32 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     if check_ids is not None:
         rates = rates[rates["id"].isin(set(check_ids))]
     return episodes, traj, compare(episodes, rates)
+
+
+SHIFT_GRID = (0.5, 1.0, 1.5)  # assign_logit_shift values tried by ``calibrate_shift``
+
+
+def calibration_score(cmp: pd.DataFrame) -> tuple[int, float]:
+    """How well a comparison fits: passing checks, then minus the summed |simulated - real| mean
+    distance in real sds over the counts and oep (higher is better)."""
+    d = (cmp.sim_mean - cmp.real_mean).abs() / cmp.real_sd
+    return int(cmp.passes.sum()), -float(d[cmp.metric != "makespan"].sum())
+
+
+def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID) -> tuple[float, dict]:
+    """The ``population.assign_logit_shift`` of ``shifts`` whose simulated humans, fitted on
+    ``fit_ids``, best match the same sessions (``calibration_score``); and every shift's score.
+
+    A held-out check calibrates on its training sessions only, so the shift does not leak the
+    held-out fold (docs/study.md).
+    """
+    scores = {}
+    for shift in shifts:
+        c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=float(shift)))
+        _, _, cmp = run(c, planner_cfg, fit_ids=fit_ids, check_ids=fit_ids)
+        scores[float(shift)] = calibration_score(cmp)
+    best = max(scores, key=lambda k: scores[k])
+    return best, scores
 
 
 def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:

@@ -16,6 +16,10 @@ synthetic human (SPEC §4):
   model has no action for, is reported separately as ``remove_rate``).
 * ``speed``: an effective walking speed from the logged round-trip distances
   and the time since the human's previous event; see ``session_speed``.
+* ``start_delay_s``: when the human made its first decision, from the
+  session's start (its first event's ``decision_times``): the participants
+  took a median 138 s (dev) before their first action, which the SPEC
+  episode, starting with a decision at t = 0, lacks.
 
 ``sample_humans`` resamples whole sessions of a pattern (keeping the
 correlation of the three parameters) with a small Gaussian jitter.
@@ -66,6 +70,25 @@ def assign_gap_s(frames: StudyFrames) -> float:
         prev = np.concatenate([[start], t[:-1]])
         gaps.extend((t - prev)[h["type"].isin(OWN_ASSIGN).to_numpy()])
     return float(np.median(gaps))
+
+
+ROBOT_PLACE = ("Robot", "Assigned_to_Robot", "Human_by_Robot")  # the robot's placements
+ROBOT_TABLE_BY_TRAVEL = {4.0: "RT1", 12.0: "RT2"}  # logged round trip (m) -> robot table (README §3)
+
+
+def robot_action_means(frames: StudyFrames) -> dict:
+    """The real robot's mean action time by robot table, and of a return, s (``robot.measured_s``).
+
+    The simulated robot takes one fixed time per action; the mean, not the
+    median, makes its summed time (the makespan) right on average.
+    """
+    r = frames.robot_actions
+    timed = r[r["action_time"] > 0]
+    place = timed[timed["type"].isin(ROBOT_PLACE)]
+    out = {table: float(place.loc[place["travel_distance"] == d, "action_time"].mean())
+           for d, table in ROBOT_TABLE_BY_TRAVEL.items()}
+    out["return"] = float(timed.loc[timed["type"] == "Return", "action_time"].mean())
+    return out
 
 
 def g_assign(p_follow) -> np.ndarray:
@@ -194,6 +217,7 @@ def session_rates(frames: StudyFrames) -> pd.DataFrame:
             "remove_rate": n_remove / own if own else np.nan,
             "speed": speed,
             "speed_trips": n_trips,
+            "start_delay_s": float(decide[0] - task.t_experiment_start) if len(decide) else float("nan"),
             "oep": oep(e["t_norm"].to_numpy(float), e["p_f"].to_numpy(float)) if len(e) > 3 else np.nan,
         })
     df = pd.DataFrame(rows)
@@ -248,6 +272,7 @@ def session_humans(rates: pd.DataFrame, assign_shift: float = 0.0, follow_shift:
             vals[idx] = [_shrunk(int(k), int(n), pooled) for k, n in zip(sub[k_col], sub[n_col])]
         out[name] = vals
     out["speed"] = rates["speed"].fillna(rates.groupby("pattern")["speed"].transform("mean"))
+    out["start_delay_s"] = rates["start_delay_s"].fillna(rates.groupby("pattern")["start_delay_s"].transform("mean"))
     for name in ASSIGN_RATES:
         out[name] = shift_logit(out[name], assign_shift)
     out["p_follow"] = shift_logit(out["p_follow"], follow_shift)
@@ -274,7 +299,7 @@ def fit_population(study_frames: StudyFrames, ids=None, assign_shift: float = 0.
         if sub.empty:
             continue
         r = rates[rates["pattern"] == pat]
-        sessions = sub[["id", "task", *STUDY_PARAMS]].copy()
+        sessions = sub[["id", "task", *STUDY_PARAMS, "start_delay_s"]].copy()
         sessions["assign_rate"] = r["assign_rate"].to_numpy()
         sessions["follow_fraction"] = r["follow_fraction"].to_numpy()
         fit["patterns"][pat] = {
