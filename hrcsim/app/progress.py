@@ -132,7 +132,24 @@ _OPEN: list[Bar] = []  # the bars open in this process, outermost first
 _ANNOUNCED = {"compile": False}
 
 
-class Episodes:
+class _Phase:
+    """A phase's callable that owns at most one ``Bar`` (``self.bar``), closed on leaving ``with``."""
+
+    bar: "Bar | None" = None
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Episodes(_Phase):
     """The ``progress`` callable of ``simulate``: episodes done / N, a bar per run of rounds.
 
     ``simulate`` calls it with ``(done, total, elapsed)`` between rounds and once with
@@ -159,19 +176,8 @@ class Episodes:
         self.bar.bar.set_postfix_str("", refresh=False)
         self.bar.set(done)
 
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-class Steps:
+class Steps(_Phase):
     """A callable for a phase that tells its size, then ticks: ``steps(n, passes)`` opens a bar of
     ``n * passes`` steps (n ``unit``s, each done ``passes`` times), ``steps()`` marks one done."""
 
@@ -191,14 +197,3 @@ class Steps:
             self.bar.set(self.done)
             if self.done >= self.bar.bar.total:
                 self.close()  # before the phase prints its result
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -93,13 +93,10 @@ def trace_episode(cfg, cell, index: int, chunk: int = TRACE_CHUNK) -> MjxTrace:
                 chunks.append((tr.t[0, :n], tr.qpos[0, :n], tr.h_ph[0, :n], tr.r_ph[0, :n]))
                 if not bool(running(state)):
                     break
-            view = jax.device_get(eng.view(ep, state))
-            pend = np.nonzero(view.pending)[0]
-            if len(pend) == 0:
+            planned = simulate.plan_pending(eng, pool, ep, state, 1)
+            if planned is None:
                 break
-            p_f, p_e = eng.beliefs_used(view)
-            plans, _ = pool.plan([pool.decision(view, i, p_f[i], p_e[i]) for i in pend])
-            state = eng.apply_plans(ep, state, *engine.stack_plans(plans, pend, 1, p_f, p_e))
+            state = planned
     finally:
         pool.close()
     final = jax.device_get(state)

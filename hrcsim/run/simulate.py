@@ -271,6 +271,19 @@ def layout(state) -> dict:
     }
 
 
+def plan_pending(eng, pool, ep, state, batch: int):
+    """One round of robot decisions without the batch loop's timing and sharding: plan the episodes
+    of ``state`` that wait for a plan and apply the plans; None when none waits (the one-episode
+    loops of the render trace and of tests)."""
+    view = jax.device_get(eng.view(ep, state))
+    pend = np.nonzero(view.pending)[0]
+    if len(pend) == 0:
+        return None
+    p_f, p_e = eng.beliefs_used(view)
+    plans, _ = pool.plan([pool.decision(view, i, p_f[i], p_e[i]) for i in pend])
+    return eng.apply_plans(ep, state, *engine.stack_plans(plans, pend, batch, p_f, p_e))
+
+
 def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=None, table=None,
              stream=None) -> RunResult:
     """Every episode of ``n`` humans per cell (or of a given episode table), to its end.

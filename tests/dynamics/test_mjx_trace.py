@@ -50,13 +50,9 @@ def _rounds(cfg, advance, chunk=None):
                     if not bool(running(s)):
                         break
             states.append(jax.device_get(s))
-            view = jax.device_get(eng.view(ep, s))
-            pend = np.nonzero(view.pending)[0]
-            if len(pend) == 0:
+            s = simulate.plan_pending(eng, pool, ep, s, len(rows))
+            if s is None:
                 break
-            p_f, p_e = eng.beliefs_used(view)
-            plans, _ = pool.plan([pool.decision(view, i, p_f[i], p_e[i]) for i in pend])
-            s = eng.apply_plans(ep, s, *engine.stack_plans(plans, pend, len(rows), p_f, p_e))
     finally:
         pool.close()
     return states, [np.concatenate(r) if r else np.zeros((0, 5)) for r in records]

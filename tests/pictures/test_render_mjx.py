@@ -74,13 +74,9 @@ def stepped(cfg, cell):
             s = eng.advance(ep, s)
             h = jax.device_get(s)
             out.append((float(h.t[0]), np.asarray(h.phys.qpos[0]), np.asarray(h.phys.qvel[0])))
-            view = jax.device_get(eng.view(ep, s))
-            pend = np.nonzero(view.pending)[0]
-            if len(pend) == 0:
+            s = simulate.plan_pending(eng, pool, ep, s, 1)
+            if s is None:
                 break
-            p_f, p_e = eng.beliefs_used(view)
-            plans, _ = pool.plan([pool.decision(view, i, p_f[i], p_e[i]) for i in pend])
-            s = eng.apply_plans(ep, s, *engine.stack_plans(plans, pend, 1, p_f, p_e))
     finally:
         pool.close()
     return out
