@@ -714,6 +714,9 @@ class PopulationConfig:
     start_delay: bool = param(False, BOOL, "kind=study: each simulated human makes its first decision as long "
                               "after the start as its real session's human did (fit.session_rates start_delay_s); "
                               "false: at t = 0 (SPEC §7)")
+    think_time: bool = param(False, BOOL, "kind=study: each simulated human chooses an own placement no sooner "
+                             "than its real session's think time (fit.session_rates think_s) after its previous "
+                             "action ended, free meanwhile; false: at once (SPEC §4); event dynamics only")
 
 
 @dataclass

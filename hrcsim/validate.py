@@ -165,6 +165,13 @@ def _plan_time_event_only(c):
         yield f"robot.plan_time_s={c.robot.plan_time_s!r}: allowed with dynamics=mjx: 0 (planning time is event-only)"
 
 
+@rule("population.think_time", "dynamics.name")
+def _think_time_event_only(c):
+    if c.population.think_time and c.dynamics.name == "mjx":
+        yield (f"population.think_time={c.population.think_time!r}: allowed with dynamics=mjx: false "
+               "(the human's think time is event-only)")
+
+
 @rule("dynamics.kinematics", "dynamics.name")
 def _mjx_room_only(c):
     kin = c.dynamics.kinematics

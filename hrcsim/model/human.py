@@ -31,6 +31,10 @@ class HumanParams(NamedTuple):
     # Time of the human's first decision, s after the episode's start (0 in SPEC; the study
     # population's measured start delay, docs/study.md). Until then nobody acts.
     start_s: jax.Array
+    # Decision latency, s: an own placement (H1) is chosen no sooner than this after the human's
+    # previous action ended; it is free meanwhile (0 in SPEC; the study population's fitted
+    # think time, docs/study.md).
+    think_s: jax.Array
 
 
 class HumanConstants(NamedTuple):

@@ -82,6 +82,10 @@ class EpisodeState(NamedTuple):
     h_start: jax.Array
     h_eta: jax.Array  # nominal end of the human's action: what the planner is told
     h_waiting: jax.Array
+    # The human's decision latency (``HumanParams.think_s``): when its last action ended (or the
+    # episode's start) and until when it is thinking before an own placement (no action, no spot).
+    h_free: jax.Array
+    h_ready: jax.Array
     p_follow: jax.Array  # current behaviour (after any drift)
     p_error: jax.Array
     drifted: jax.Array
@@ -136,11 +140,12 @@ def running(s: EpisodeState) -> jax.Array:
 
 def human_decides(s: EpisodeState) -> jax.Array:
     """The human is free and not waiting for the robot: it chooses its next action now."""
-    return (s.h_act == task.H_NONE) & ~s.h_waiting
+    return (s.h_act == task.H_NONE) & ~s.h_waiting & (s.t >= s.h_ready)
 
 
 def action_ends(s: EpisodeState) -> tuple[jax.Array, jax.Array]:
     """(human, robot): when each agent's current action completes; inf for an agent with none."""
-    th = jnp.where(s.h_act != task.H_NONE, s.h_end, INF)
+    # A thinking human (no action, ``h_ready`` ahead) has its think's end as its next event.
+    th = jnp.where(s.h_act != task.H_NONE, s.h_end, jnp.where(s.h_ready > s.t, s.h_ready, INF))
     tr = jnp.where(s.r_phase == R_BUSY, s.r_end, INF)
     return th, tr

@@ -103,6 +103,8 @@ class Engine:
             h_start=zf,
             h_eta=INF,
             h_waiting=jnp.bool_(False),
+            h_free=ep.human.start_s.astype(jnp.float32),
+            h_ready=jnp.float32(-INF),
             p_follow=ep.human.p_follow.astype(jnp.float32),
             p_error=ep.human.p_error.astype(jnp.float32),
             drifted=jnp.bool_(False),
@@ -179,6 +181,11 @@ class Engine:
             ch = human.decide(self.consts, p_follow, p_error, hp.p_assign, k_choice, s.spot_state, available,
                               s.human_stock, misplaced_free)
         act, spot = ch.act, ch.spot
+        # Decision latency: an own placement chosen sooner than think_s after the previous action's
+        # end is not taken yet; the human thinks until then, free, and decides again with the same
+        # draws on the state of that time (``_thinks``).
+        think_end = s.h_free + hp.think_s.astype(jnp.float32)
+        thinks = (act == task.H_DO) & (s.t < think_end)
         sp = jnp.maximum(spot, 0)
         color = jnp.where(act == task.H_RETURN, s.spot_block[sp], ch.color)
         is_place = (act == task.H_DO) | (act == task.H_DO_ASSIGNED)
@@ -211,7 +218,7 @@ class Engine:
             wrong_assignments=s.n.wrong_assignments + ((act == task.H_ASSIGN) & ch.wrong),
             human_rejects=s.n.human_rejects + (act == task.H_REJECT),
         )
-        return s._replace(
+        decided = s._replace(
             key=key,
             spot_state=state,
             human_stock=stock,
@@ -232,6 +239,8 @@ class Engine:
             h_travel=s.h_travel + start.travel_m,
             phys=phys,
         )
+        thinking = s._replace(h_ready=think_end)  # nothing else changes; the key is kept
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(thinks, a, b), thinking, decided)
 
     def follow_observation(self, s: EpisodeState, act, wrong, real_choice, adaptive):
         """(class, observed) of the human action ``act`` chosen in state ``s`` (SPEC §5).
@@ -255,6 +264,7 @@ class Engine:
         stuck = ~jnp.isfinite(t_new)
         t_new = jnp.where(stuck, s.t, t_new)
         human_first = (th <= tr) & ~stuck & ~self.dyn.human_yields(s, th, tr)
+        thought = human_first & (s.h_act == task.H_NONE)  # a think's end: the human decides next
         robot_ev = ~human_first & jnp.isfinite(tr) & ~stuck
         dt = t_new - s.t
         h_idle = s.h_idle + jnp.where(s.h_act == task.H_NONE, dt, 0.0)
@@ -265,7 +275,7 @@ class Engine:
         h_phys = task.human_walks(s.h_act)
         red, light_off = self.dyn.red_light(s, t_new)
         h_blocked = human_first & h_phys & red
-        h_done = human_first & ~h_blocked
+        h_done = human_first & ~h_blocked & ~thought
         place = h_done & ((s.h_act == task.H_DO) | (s.h_act == task.H_DO_ASSIGNED))
         hret = h_done & (s.h_act == task.H_RETURN)
         hs = jnp.maximum(s.h_spot, 0)
@@ -344,6 +354,7 @@ class Engine:
             h_spot=jnp.where(h_done, -1, s.h_spot),
             h_end=jnp.where(h_blocked, light_off, jnp.where(h_done, INF, s.h_end)),
             h_eta=jnp.where(h_done, INF, s.h_eta),
+            h_free=jnp.where(h_done, t_new, s.h_free),
             h_waiting=jnp.where(h_done | robot_ev, False, s.h_waiting),
             h_red_wait=s.h_red_wait + jnp.where(h_blocked, light_off - t_new, 0.0),
             r_phase=r_phase,

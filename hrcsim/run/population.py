@@ -37,6 +37,7 @@ class Cell:
     p_assign_first: float | None = None  # the episode's first move; None: p_assign
     p_assign_queued: float | None = None  # while the robot has a human-assigned subtask waiting; None: p_assign
     start_s: float = 0.0  # the human's first decision, s after the start
+    think_s: float = 0.0  # an own placement is chosen no sooner than this after the previous action's end
 
 
 def cell_from_config(human_cfg, planner_cfg) -> Cell:
@@ -110,6 +111,7 @@ def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodePa
         p_assign=jnp.stack([_rate_or_p_assign(cs, "p_assign_first"), col("p_assign", np.nan),
                             _rate_or_p_assign(cs, "p_assign_queued")], axis=-1),
         start_s=col("start_s"),
+        think_s=col("think_s"),
     )
     base = jax.random.PRNGKey(seed)
     keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(table.index[rows], jnp.uint32))

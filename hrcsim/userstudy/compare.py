@@ -38,17 +38,19 @@ def study_dir(cfg) -> str:
     return cfg.population.data or str(study_data.default_study_dir() / "dev")
 
 
-def cells_for(fit: dict, pattern: str, n: int, planner_cfg, start_delay: bool = False) -> list[population.Cell]:
+def cells_for(fit: dict, pattern: str, n: int, planner_cfg, start_delay: bool = False,
+              think_time: bool = False) -> list[population.Cell]:
     """n synthetic humans for one pattern: the pattern's fitted sessions in turn (episode i: session i mod S).
 
     Each real session's fitted human (``study_population.session_humans``) is
     simulated n / S times, so the simulated sample weighs every session
     alike, as the real sample does. The episodes' PRNG streams come from the run's seed.
     ``start_delay``: each human's first decision comes at its session's ``start_delay_s``.
+    ``think_time``: each human thinks its session's ``think_s`` before an own placement.
     """
     sessions = fit["patterns"][pattern]["sessions"]
     n_s = fit["patterns"][pattern]["n_sessions"]
-    col = {p: np.asarray(sessions[p], float) for p in (*study_population.STUDY_PARAMS, "start_delay_s")}
+    col = {p: np.asarray(sessions[p], float) for p in (*study_population.STUDY_PARAMS, "start_delay_s", "think_s")}
     cells = []
     for i in range(n):
         j = i % n_s
@@ -64,6 +66,7 @@ def cells_for(fit: dict, pattern: str, n: int, planner_cfg, start_delay: bool = 
             p_assign=float(col["p_assign_empty"][j]),
             p_assign_queued=float(col["p_assign_queued"][j]),
             start_s=float(max(col["start_delay_s"][j], 0.0)) if start_delay else 0.0,
+            think_s=float(max(col["think_s"][j], 0.0)) if think_time else 0.0,
         ))
     return cells
 
@@ -98,7 +101,8 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     offset = 0
     for pattern in cfg.population.patterns:
         pcfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, pattern=pattern))
-        cells = cells_for(fit, pattern, int(cfg.n_humans), planner_cfg, bool(pop.start_delay))
+        cells = cells_for(fit, pattern, int(cfg.n_humans), planner_cfg, bool(pop.start_delay),
+                          bool(pop.think_time))
         table = population.individuals(cells)
         r = simulate.simulate(pcfg, cells, progress=progress, table=table)
         e = r.episodes.copy()

@@ -16,6 +16,11 @@ synthetic human (SPEC §4):
   model has no action for, is reported separately as ``remove_rate``).
 * ``speed``: an effective walking speed from the logged round-trip distances
   and the time since the human's previous event; see ``session_speed``.
+* ``think_s``: the human's decision latency before an own placement: the
+  median over the session's own placements (not its first event) of the time
+  from the human's previous event beyond the walk at the session's speed
+  (``session_think``); the real humans spent a median 21 s (dev) there, the
+  SPEC human none.
 * ``start_delay_s``: when the human made its first decision, from the
   session's start (its first event's ``decision_times``): the participants
   took a median 138 s (dev) before their first action, which the SPEC
@@ -111,6 +116,22 @@ def session_speed(t: np.ndarray, dist: np.ndarray) -> tuple[float, int]:
         return float("nan"), int(ok.sum())
     speeds = (d[ok] + D_HANDLE_M) / gaps[ok]
     return float(np.quantile(speeds, SPEED_QUANTILE)), int(ok.sum())
+
+
+def session_think(t: np.ndarray, types: list[str], dist: np.ndarray, speed: float) -> float:
+    """One session's think time, s: the median over its own placements (``OWN_PLACE``, not the first
+    event) of the gap from the human's previous event less the walk ``(distance + D_HANDLE_M) / speed``,
+    floored at 0. The gap holds deciding and any waiting before the walk; the simulated human's own
+    placement comes no sooner than this after its previous action ended (``HumanParams.think_s``).
+    NaN without a known speed or an own placement.
+    """
+    own = np.array([k in OWN_PLACE for k in types], dtype=bool)
+    own[:1] = False  # the first event's gap is the start delay
+    if not np.isfinite(speed) or not own.any():
+        return float("nan")
+    gap = t - np.concatenate([[np.nan], t[:-1]])
+    excess = gap[own] - (dist[own] + D_HANDLE_M) / speed
+    return float(max(np.median(excess), 0.0))
 
 
 def decision_times(t: np.ndarray, types: list[str], dist: np.ndarray, speed: float, start: float) -> np.ndarray:
@@ -218,6 +239,7 @@ def session_rates(frames: StudyFrames) -> pd.DataFrame:
             "speed": speed,
             "speed_trips": n_trips,
             "start_delay_s": float(decide[0] - task.t_experiment_start) if len(decide) else float("nan"),
+            "think_s": session_think(t, types, dist, speed),
             "oep": oep(e["t_norm"].to_numpy(float), e["p_f"].to_numpy(float)) if len(e) > 3 else np.nan,
         })
     df = pd.DataFrame(rows)
@@ -272,7 +294,8 @@ def session_humans(rates: pd.DataFrame, assign_shift: float = 0.0, follow_shift:
             vals[idx] = [_shrunk(int(k), int(n), pooled) for k, n in zip(sub[k_col], sub[n_col])]
         out[name] = vals
     out["speed"] = rates["speed"].fillna(rates.groupby("pattern")["speed"].transform("mean"))
-    out["start_delay_s"] = rates["start_delay_s"].fillna(rates.groupby("pattern")["start_delay_s"].transform("mean"))
+    for col in ("start_delay_s", "think_s"):  # a session without one: its pattern's mean
+        out[col] = rates[col].fillna(rates.groupby("pattern")[col].transform("mean"))
     for name in ASSIGN_RATES:
         out[name] = shift_logit(out[name], assign_shift)
     out["p_follow"] = shift_logit(out["p_follow"], follow_shift)
@@ -299,7 +322,7 @@ def fit_population(study_frames: StudyFrames, ids=None, assign_shift: float = 0.
         if sub.empty:
             continue
         r = rates[rates["pattern"] == pat]
-        sessions = sub[["id", "task", *STUDY_PARAMS, "start_delay_s"]].copy()
+        sessions = sub[["id", "task", *STUDY_PARAMS, "start_delay_s", "think_s"]].copy()
         sessions["assign_rate"] = r["assign_rate"].to_numpy()
         sessions["follow_fraction"] = r["follow_fraction"].to_numpy()
         fit["patterns"][pat] = {
