@@ -97,6 +97,7 @@ def decide(
     available,
     human_stock,
     misplaced_free,
+    own_only=False,
 ) -> Choice:
     """One decision of an idle human.
 
@@ -105,7 +106,8 @@ def decide(
     removing. ``p_assign`` (NaN: g(p_follow)) is the chance that an own move
     is an assignment to the robot, one rate or two (``own_assign_probability``:
     the robot waits for a subtask the human assigned, or not). Order of the draws: follow, reject, self-correct, assign, pick,
-    error color.
+    error color. ``own_only``: the human has already chosen to lead (it thought about an own
+    placement, ``HumanParams.think_s``): it follows only when it has no own spot.
     """
     k_follow, k_reject, k_self, k_assign, k_pick, k_err, k_wrong = jax.random.split(key, 7)
     colors = consts.colors
@@ -124,7 +126,7 @@ def decide(
     close_w = jnp.where(spot_far, 1.0, consts.close_weight)
     far_w = jnp.where(spot_far, consts.far_weight, 1.0)
 
-    follow = has_assigned & ((jax.random.uniform(k_follow) < p_follow) | ~has_own)
+    follow = has_assigned & (((jax.random.uniform(k_follow) < p_follow) & ~own_only) | ~has_own)
     leader = ~follow
     reject = leader & has_assigned & (jax.random.uniform(k_reject) < consts.p_reject)
     self_correct = (

@@ -86,6 +86,7 @@ class EpisodeState(NamedTuple):
     # episode's start) and until when it is thinking before an own placement (no action, no spot).
     h_free: jax.Array
     h_ready: jax.Array
+    h_own: jax.Array  # bool: the human thought about an own placement; it leads when it decides next
     p_follow: jax.Array  # current behaviour (after any drift)
     p_error: jax.Array
     drifted: jax.Array

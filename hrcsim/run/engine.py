@@ -105,6 +105,7 @@ class Engine:
             h_waiting=jnp.bool_(False),
             h_free=ep.human.start_s.astype(jnp.float32),
             h_ready=jnp.float32(-INF),
+            h_own=jnp.bool_(False),
             p_follow=ep.human.p_follow.astype(jnp.float32),
             p_error=ep.human.p_error.astype(jnp.float32),
             drifted=jnp.bool_(False),
@@ -179,11 +180,11 @@ class Engine:
         else:
             misplaced_free = (s.spot_state == task.MISPLACED) & (idx != self._robot_busy_spot(s))
             ch = human.decide(self.consts, p_follow, p_error, hp.p_assign, k_choice, s.spot_state, available,
-                              s.human_stock, misplaced_free)
+                              s.human_stock, misplaced_free, s.h_own)
         act, spot = ch.act, ch.spot
         # Decision latency: an own placement chosen sooner than think_s after the previous action's
-        # end is not taken yet; the human thinks until then, free, and decides again with the same
-        # draws on the state of that time (``_thinks``).
+        # end is not taken yet; the human thinks until then, free (no spot), and then decides again
+        # with the same draws on the state of that time, as a leader (``human.decide`` own_only).
         think_end = s.h_free + hp.think_s.astype(jnp.float32)
         thinks = (act == task.H_DO) & (s.t < think_end)
         sp = jnp.maximum(spot, 0)
@@ -239,7 +240,8 @@ class Engine:
             h_travel=s.h_travel + start.travel_m,
             phys=phys,
         )
-        thinking = s._replace(h_ready=think_end)  # nothing else changes; the key is kept
+        decided = decided._replace(h_own=jnp.bool_(False))
+        thinking = s._replace(h_ready=think_end, h_own=jnp.bool_(True))  # nothing else changes; the key is kept
         return jax.tree_util.tree_map(lambda a, b: jnp.where(thinks, a, b), thinking, decided)
 
     def follow_observation(self, s: EpisodeState, act, wrong, real_choice, adaptive):

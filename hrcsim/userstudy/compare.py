@@ -121,7 +121,7 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     return episodes, traj, compare(episodes, rates)
 
 
-SHIFT_GRID = (0.5, 1.0, 1.5)  # assign_logit_shift values tried by ``calibrate_shift``
+SHIFT_GRID = (0.0, 0.5, 1.0, 1.5)  # assign_logit_shift values tried by ``calibrate_shift``
 
 
 def calibration_score(cmp: pd.DataFrame) -> tuple[int, float]:

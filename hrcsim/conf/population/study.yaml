@@ -7,10 +7,13 @@ population:
   kind: study
   # logit shift of the fitted assignment rates, calibrated by simulation on the
   # dev split (compare.calibrate_shift; docs/study.md, "Calibration"); p_follow as measured
-  assign_logit_shift: 1.5
+  assign_logit_shift: 0.5
   follow_logit_shift: 0.0
   # each human's first decision as long after the start as in its real session
   start_delay: true
+  # each human thinks before an own placement as long as its real session's human did
+  # (fit.session_think: the median time beyond the walk; docs/study.md, "Think time")
+  think_time: true
 robot:
   durations: measured
   # the real robot's mean action times (hrcsim.userstudy.fit.robot_action_means; the
@@ -28,6 +31,9 @@ planner:
   # among makespan-optimal schedules, a subtask the human assigned first
   # (the real robot served it next in 73 % of cases; docs/study.md)
   first_action: human_assigned
+  # the robot assigns only what its schedule starts before its own first action ends: with the
+  # think time, 0.73-0.77 assignments per physical robot action (the logs 0.64-0.74; feasible 0.82-0.91)
+  assign_when: needed
 human:
   # the dev sessions' median time from the human's previous event to an
   # assignment to the robot (hrcsim.userstudy.fit.assign_gap_s)
