@@ -178,6 +178,7 @@ def test_sim2022_stock_must_cover_the_pattern():
     (["scenario=sim2022", "scenario.pattern=B"], "scenario.pattern='B': the sim2022 world has its own fixed pattern"),
     (["robot.durations=measured", "~robot.measured_s.RT2"], "missing ['RT2']"),
     (["population=study", "population.patterns=[B,Z]"], "population.patterns=['B', 'Z']: unknown ['Z']"),
+    (["population=study", "dynamics=mjx"], "population.think_time=True: allowed with dynamics=mjx: false"),
     (["scenario.robot_table.green=RT9"], "scenario.robot_table.green='RT9': allowed: an entry of scenario.robot_trip_m"),
 ])
 def test_rules_across_keys(overrides, words):

@@ -25,11 +25,12 @@ def consts(**kw):
     return human.HumanConstants(**base)
 
 
-def sample(c, p_follow, p_error, state, available, stock=None, misplaced=None, p_assign=float("nan")):
+def sample(c, p_follow, p_error, state, available, stock=None, misplaced=None, p_assign=float("nan"), own_only=False):
     stock = jnp.full(task.N_COLORS, 10) if stock is None else stock
     misplaced = jnp.zeros(task.N_SPOTS, bool) if misplaced is None else misplaced
     keys = jax.random.split(jax.random.PRNGKey(0), N)
-    f = jax.jit(jax.vmap(lambda k: human.decide(c, p_follow, p_error, p_assign, k, state, available, stock, misplaced)))
+    f = jax.jit(jax.vmap(lambda k: human.decide(c, p_follow, p_error, p_assign, k, state, available, stock, misplaced,
+                                                        own_only)))
     return jax.tree.map(np.asarray, f(keys))
 
 
@@ -52,6 +53,19 @@ def test_follow_probability_and_own_move_mix():
     assert abs(assign.mean() - (1 - p_f) * g) < 0.015
     assert not np.isin(ch.spot[assign], [0]).any()  # an assigned-to-human spot is not assigned back
     assert ch.real_choice.all()
+
+
+def test_a_human_that_thought_about_an_own_placement_leads():
+    """own_only (after a think, HumanParams.think_s): no follow while an own spot is open; the own-move
+    mix is the same as a leader's; with no own spot left it still follows."""
+    state = jnp.full(task.N_SPOTS, task.INITIAL).at[0].set(task.ASSIGNED_HUMAN)
+    p_f = 0.6
+    ch = sample(consts(), p_f, 0.0, state, first_spots(0, 5, 10, 15), own_only=True)
+    assert not (ch.act == task.H_DO_ASSIGNED).any()
+    g = POLY[0] * p_f**2 + POLY[1] * p_f + POLY[2]
+    assert abs((ch.act == task.H_ASSIGN).mean() - g) < 0.015
+    only_assigned = sample(consts(), p_f, 0.0, state, first_spots(0), own_only=True)
+    assert (only_assigned.act == task.H_DO_ASSIGNED).all()
 
 
 def test_close_table_bias_and_far_bias_for_assignments():

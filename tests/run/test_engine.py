@@ -255,3 +255,31 @@ def test_the_robots_first_plan_waits_through_the_humans_assignments(first_plan_a
             assert first_plan == hum.t_start.min()
     if first_plan_after == "own_move":
         assert opened > 0, "some humans assigned twice or more before the robot's first plan"
+
+
+def _gaps_before(actions, acts):
+    """Per human action of ``acts``: its start less the end of the human's previous action (or the start)."""
+    out = []
+    for _, g in actions[actions.agent == 0].groupby("row"):
+        g = g.sort_values("t_start")
+        prev_end = np.concatenate([[0.0], g.t_end.to_numpy()[:-1]])
+        out.extend((g.t_start.to_numpy() - prev_end)[g.act.isin(acts).to_numpy()])
+    return np.asarray(out)
+
+
+def test_a_think_time_delays_own_placements_only():
+    """HumanParams.think_s: an own placement (H1) starts no sooner than think_s after the human's previous
+    action ended; follows and assignments are not held back, and the episodes still complete."""
+    cfg = compose_cfg("dynamics=event", "solver.processes=1", "human.p_follow=0.5", "human.p_error=0.2")
+    base = population.cell_from_config(cfg.human, cfg.planner)
+    think = 40.0
+    r0 = simulate.simulate(cfg, [base], 8)
+    r1 = simulate.simulate(cfg, [population.Cell(**{**base.__dict__, "think_s": think})], 8)
+    assert (r0.episodes.status == "done").all() and (r1.episodes.status == "done").all()
+    own0, own1 = _gaps_before(r0.actions, [task.H_DO]), _gaps_before(r1.actions, [task.H_DO])
+    assert len(own1) > 0 and (own0 < think).any()  # without it, some own placements come sooner
+    assert (own1 >= think - 1e-3).all()
+    others = _gaps_before(r1.actions, [task.H_DO_ASSIGNED, task.H_ASSIGN])
+    assert (others < think).any()
+    # Thinking is no action: it counts as the human's idle time.
+    assert r1.episodes.human_idle_s.mean() > r0.episodes.human_idle_s.mean() + think

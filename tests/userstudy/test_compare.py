@@ -69,8 +69,8 @@ def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
     for k in range(3):
         train, test = ids[folds != k], ids[folds == k]
         # The shift is calibrated on the training sessions only (two grid values keep the test short).
-        shift, scores = compare.calibrate_shift(obj, obj.planner, fit_ids=train, shifts=compare.SHIFT_GRID[1:])
-        assert set(scores) == set(compare.SHIFT_GRID[1:]) and scores[shift] == max(scores.values())
+        shift, scores = compare.calibrate_shift(obj, obj.planner, fit_ids=train, shifts=compare.SHIFT_GRID[1:3])
+        assert set(scores) == set(compare.SHIFT_GRID[1:3]) and scores[shift] == max(scores.values())
         fold = dataclasses.replace(obj, population=dataclasses.replace(obj.population, assign_logit_shift=shift))
         _, _, cmp = compare.run(fold, fold.planner, fit_ids=train, check_ids=test)
         n_test = frames.tasks[frames.tasks["id"].isin(test)].groupby("pattern").size()

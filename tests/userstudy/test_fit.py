@@ -171,6 +171,33 @@ def test_start_delay_is_the_first_decision_after_the_sessions_start(dev):
 
 
 @needs_dev
+def test_think_time_is_the_median_time_beyond_the_walk_before_own_placements(dev):
+    """think_s: per session, the median over its own placements (not its first event) of the gap from the
+    human's previous event less the walk at the session's speed, floored at 0; cells_for puts it on the
+    simulated humans only with think_time."""
+    from hrcsim.config import PlannerConfig
+    from hrcsim.userstudy import compare, fit
+
+    r = session_rates(dev).set_index(["id", "task"])
+    assert r.think_s.notna().all() and (r.think_s >= 0).all()
+    for (pid, task), h in list(dev.human_actions.groupby(["id", "task"]))[:10]:
+        h = h.sort_values("seq")
+        speed = r.loc[(pid, task), "speed"]
+        excess = [b.t - a.t - (b.travel_distance + fit.D_HANDLE_M) / speed
+                  for a, b in zip(h.itertuples(), h.iloc[1:].itertuples()) if b.type in ("Human", "Return")]
+        assert r.loc[(pid, task), "think_s"] == pytest.approx(max(float(np.median(excess)), 0.0))
+    # A faster walker leaves more of each gap to thinking.
+    h = dev.human_actions[(dev.human_actions.id == pid) & (dev.human_actions.task == task)].sort_values("seq")
+    args = (h.t.to_numpy(float), list(h.type), h.travel_distance.to_numpy(float))
+    assert fit.session_think(*args, 2 * speed) >= fit.session_think(*args, speed)
+    assert np.isnan(fit.session_think(*args, float("nan")))
+    f = fit_population(dev)
+    on = compare.cells_for(f, "C", 5, PlannerConfig(), think_time=True)
+    np.testing.assert_allclose([c.think_s for c in on], f["patterns"]["C"]["sessions"]["think_s"][:5])
+    assert all(c.think_s == 0.0 for c in compare.cells_for(f, "C", 5, PlannerConfig()))
+
+
+@needs_dev
 def test_study_robot_times_are_the_logged_means(dev):
     from omegaconf import OmegaConf
 
