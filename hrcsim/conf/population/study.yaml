@@ -3,6 +3,9 @@
 # robot runs at the real robot's measured action times, learns on the real
 # robot's belief grid and plans by the real robot's rules where its code
 # differs from SPEC (docs/study.md, docs/model.md).
+defaults:
+  # the event backend: the human's think time (population.think_time) is event-only
+  - override /dynamics: event
 population:
   kind: study
   # logit shift of the fitted assignment rates, calibrated by simulation on the
