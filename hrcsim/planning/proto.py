@@ -277,21 +277,17 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     cons, variables = p.constraints, p.variables
     s, e, iv, se, ee, ive = {}, {}, {}, {}, {}, {}
     cs = []  # constraints, in cp_model's order
-    k = 0
-    for i in idx:
-        s[i], e[i] = k, k + 1
-        _add_var(variables, f"s{i}", 0, horizon)
-        _add_var(variables, f"e{i}", 0, horizon)
-        iv[i] = len(cs)
-        cs.append(_interval("t", i, k, dur[i], k + 1))
-        k += 2
-    for i in corr:
-        se[i], ee[i] = k, k + 1
-        _add_var(variables, f"se{i}", 0, horizon)
-        _add_var(variables, f"ee{i}", 0, horizon)
-        ive[i] = len(cs)
-        cs.append(_interval("te", i, k, dr[i], k + 1))
-        k += 2
+    # Each task's start and end variables, then its interval: placements ("s3", "e3", "t3"), then
+    # corrections ("se3", "ee3", "te3").
+    for tag, spots, d, (st, en, ivs) in (("", idx, dur, (s, e, iv)), ("e", corr, dr, (se, ee, ive))):
+        for i in spots:
+            k = len(variables)
+            st[i], en[i] = k, k + 1
+            _add_var(variables, f"s{tag}{i}", 0, horizon)
+            _add_var(variables, f"e{tag}{i}", 0, horizon)
+            ivs[i] = len(cs)
+            cs.append(_interval("t" + tag, i, k, d[i], k + 1))
+    k = len(variables)  # the next variable's index
     vs = []  # the variables after these, in cp_model's order
 
     def ready(i):

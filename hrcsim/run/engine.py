@@ -239,8 +239,8 @@ class Engine:
             n=n,
             h_travel=s.h_travel + start.travel_m,
             phys=phys,
+            h_own=jnp.bool_(False),
         )
-        decided = decided._replace(h_own=jnp.bool_(False))
         thinking = s._replace(h_ready=think_end, h_own=jnp.bool_(True))  # nothing else changes; the key is kept
         return jax.tree_util.tree_map(lambda a, b: jnp.where(thinks, a, b), thinking, decided)
 
