@@ -415,6 +415,8 @@ MAX_BATCH_SIZE = 65_536
 # Rows of a per-episode record on the device (decisions, actions): 4,096 rows x 4,096 episodes of
 # a default batch are ~1 GB; an episode of 20 subtasks uses a few hundred at most.
 MAX_RECORD_ROWS = 4096
+# population.held_out_folds: each fold keeps at least 2 of a pattern's 23 dev sessions (a variance)
+MAX_FOLDS = 10
 MAX_GRID = 101  # belief grid points per axis: grid_f x grid_e floats per episode (101^2: 40 kB)
 MAX_WINDOW = 256  # remembered human actions: longer than any episode's history (20 subtasks + corrections)
 MAX_CONTROL_PERIOD_S = 0.2  # mjx: the human servo constant (0.2 s); coarser periods skip the 5 cm arrival band
@@ -717,6 +719,10 @@ class PopulationConfig:
     think_time: bool = param(False, BOOL, "kind=study: each simulated human chooses an own placement no sooner "
                              "than its real session's think time (fit.session_rates think_s) after its previous "
                              "action ended, free meanwhile; false: at once (SPEC §4); event dynamics only")
+    held_out_folds: Optional[int] = param(None, Maybe(Int(2, MAX_FOLDS), "no held-out check"),
+                                          "kind=study: also check on k held-out folds of the participants "
+                                          "(fold = index mod k by id): humans fitted and the shift calibrated "
+                                          "on the other folds, compared with the fold's own sessions")
 
 
 @dataclass

@@ -53,6 +53,22 @@ def mean_ci(x) -> tuple[float, float, float, int]:
     return (m, m - half, m + half, n)
 
 
+def count_mean_ci(x) -> tuple[float, float, float, int]:
+    """(mean, lower, upper, n) of the finite values of x, a sample of counts (>= 0).
+
+    As ``mean_ci``, with the lower bound clipped at 0 (a count's mean cannot be negative).
+    A sample with no event at all has a t interval of zero width, [0, 0], which would claim
+    the rate is exactly 0; it gets the exact (Garwood) Poisson interval of a zero total instead,
+    [0, chi2(1 - (1 - CONFIDENCE) / 2; 2) / 2n] (3.69 / n at 95 %, the two-sided "rule of three").
+    """
+    m, lo, hi, n = mean_ci(x)
+    if n == 0:
+        return m, lo, hi, n
+    if m == 0.0:
+        return m, 0.0, float(stats.chi2.ppf(0.5 + CONFIDENCE / 2, 2) / (2 * n)), n
+    return m, (max(lo, 0.0) if np.isfinite(lo) else lo), hi, n
+
+
 def mean_ci_columns(y: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """(mean, lower, upper) of each column of y (rows: samples), as ``mean_ci``; no bounds for one row."""
     n = y.shape[0]

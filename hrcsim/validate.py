@@ -172,6 +172,13 @@ def _think_time_event_only(c):
                "(the human's think time is event-only)")
 
 
+@rule("population.held_out_folds", "population.kind")
+def _held_out_study_only(c):
+    if c.population.held_out_folds is not None and c.population.kind != "study":
+        yield (f"population.held_out_folds={c.population.held_out_folds!r}: allowed with population.kind="
+               f"{c.population.kind!r}: null (held-out folds are of the real study's participants; population=study)")
+
+
 @rule("dynamics.kinematics", "dynamics.name")
 def _mjx_room_only(c):
     kin = c.dynamics.kinematics

@@ -37,6 +37,30 @@ def test_mean_ci_of_too_few_values():
     assert stats.fmt_ci([1.0, 3.0], 1) == "2.0 [{:.1f}, {:.1f}]".format(*stats.mean_ci([1.0, 3.0])[1:3])
 
 
+def test_count_mean_ci_of_no_event_is_the_exact_poisson_bound():
+    m, lo, hi, n = stats.count_mean_ci(np.zeros(8))
+    assert (m, lo, n) == (0.0, 0.0, 8) and hi > 0
+    # The bound is the total rate at which a zero total has probability (1 - CONFIDENCE) / 2.
+    assert sps.poisson.pmf(0, n * hi) == pytest.approx((1 - stats.CONFIDENCE) / 2, rel=1e-9)
+
+
+def test_count_mean_ci_clips_at_zero_and_keeps_the_t_upper_bound():
+    x = np.array([0.0, 0.0, 0.0, 0.0, 5.0])
+    m, lo, hi, n = stats.count_mean_ci(x)
+    assert lo == 0.0 and stats.mean_ci(x)[1] < 0 and hi == stats.mean_ci(x)[2]
+    y = np.array([3.0, 4.0, 5.0])
+    assert stats.count_mean_ci(y) == stats.mean_ci(y)
+
+
+def test_count_mean_ci_covers_a_rare_rate_where_the_t_interval_does_not():
+    """Eight sessions of a rate of 0.1 errors: most samples have no error at all."""
+    rng = np.random.default_rng(3)
+    samples = rng.poisson(0.1, (2000, 8)).astype(float)
+    cover = np.mean([lo <= 0.1 <= hi for _, lo, hi, _ in map(stats.count_mean_ci, samples)])
+    cover_t = np.mean([lo <= 0.1 <= hi for _, lo, hi, _ in map(stats.mean_ci, samples)])
+    assert cover >= 0.9 > 0.6 > cover_t
+
+
 def test_mean_ci_columns_is_mean_ci_of_each_column():
     y = np.random.default_rng(1).poisson(4, (12, 3)).astype(float)
     m, lo, hi = stats.mean_ci_columns(y)

@@ -179,6 +179,7 @@ def test_sim2022_stock_must_cover_the_pattern():
     (["robot.durations=measured", "~robot.measured_s.RT2"], "missing ['RT2']"),
     (["population=study", "population.patterns=[B,Z]"], "population.patterns=['B', 'Z']: unknown ['Z']"),
     (["population=study", "dynamics=mjx"], "population.think_time=True: allowed with dynamics=mjx: false"),
+    (["population.held_out_folds=3"], "population.held_out_folds=3: allowed with population.kind='cell': null"),
     (["scenario.robot_table.green=RT9"], "scenario.robot_table.green='RT9': allowed: an entry of scenario.robot_trip_m"),
 ])
 def test_rules_across_keys(overrides, words):

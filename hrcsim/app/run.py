@@ -198,6 +198,25 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
     (out / "study_comparison.md").write_text(
         "# Simulated study population vs the real dev sessions\n\n" + table + "\n\n" + verdict.strip() + "\n"
     )
+    k = obj.population.held_out_folds
+    if k:
+        print(f"  held out: {k} folds of the participants (fitted and calibrated on the others; shifts "
+              f"{list(compare.SHIFT_GRID)})")
+        with progress.Episodes(quiet=obj.quiet) as bar:
+            held = compare.held_out(obj, obj.planner, int(k), progress=bar)
+        held_table = compare.markdown(held)
+        print(held_table)
+        held_failed = compare.failures(held)
+        held_verdict = (f"  held out: {int(held.passes.sum())} of {len(held)} checks pass"
+                        + ("; failing: " + "; ".join(held_failed) if held_failed else "")
+                        + f"\n  the training sessions themselves in place of the simulated humans: "
+                        f"{int(held.train_passes.sum())} of {len(held)} pass")
+        print(held_verdict)
+        paths.append(results.write_parquet(held, out / "study_heldout.parquet"))
+        (out / "study_heldout.md").write_text(
+            f"# Simulated study population vs held-out dev sessions ({k} folds)\n\n" + held_table + "\n\n"
+            + held_verdict.strip() + "\n"
+        )
     for p in paths:
         print(f"  wrote {p}")
     m = manifest.write(out, cfg_dict, paths, cell={"population": "study"}, overrides=job_overrides(),

@@ -31,6 +31,7 @@ COMPARED = {
     "makespan": "makespan",
 }
 KS_TESTED = ("n_assigned_to_human", "n_assigned_to_robot")  # the counts also compared by a two-sample KS test
+COUNTS = ("n_assigned_to_human", "n_assigned_to_robot", "n_human_errors")  # per-session counts: stats.count_mean_ci
 KS_ALPHA = 0.05
 
 
@@ -147,10 +148,40 @@ def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID) -> tuple[
     return best, scores
 
 
+def held_out(cfg, planner_cfg, k: int, shifts=SHIFT_GRID, progress=None) -> pd.DataFrame:
+    """The comparison on k held-out folds of the participants, one after the other.
+
+    Participants sorted by id, fold = index mod k. For each fold the humans are fitted, and the
+    assignment shift calibrated (``calibrate_shift`` over ``shifts``), on the other folds'
+    sessions only; the fold's own sessions are the real sample. Rows as ``compare``, with the
+    fold and its chosen shift, and the same check made with the training sessions' real values in
+    place of the simulated humans (``train_mean``, ``train_passes``): what a model that is the
+    training data itself would score, so a check that fails there too fails on the folds'
+    differences, not on the model.
+    """
+    frames = study_data.load_study(study_dir(cfg))
+    rates = study_population.session_rates(frames)
+    ids = np.array(sorted(set(frames.tasks["id"])))
+    folds = np.arange(len(ids)) % k
+    out = []
+    for f in range(k):
+        train, test = ids[folds != f], ids[folds == f]
+        shift, _ = calibrate_shift(cfg, planner_cfg, fit_ids=train, shifts=shifts)
+        c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=shift))
+        _, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test)
+        as_model = rates[rates["id"].isin(set(train))].rename(columns={v: m for m, v in COMPARED.items()})
+        ceiling = compare(as_model[as_model["pattern"].isin(set(cmp.pattern))], rates[rates["id"].isin(set(test))])
+        cmp = cmp.merge(ceiling[["pattern", "metric", "sim_mean", "passes"]].rename(
+            columns={"sim_mean": "train_mean", "passes": "train_passes"}), on=["pattern", "metric"], how="left")
+        out.append(cmp.assign(fold=f, shift=shift))
+    return pd.concat(out, ignore_index=True)
+
+
 def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:
     """Per pattern and compared metric: simulated and real mean, sd, median; the real mean's 95% t
-    interval and whether the simulated mean is inside it; a two-sample KS test (simulated vs real)
-    for the counts in KS_TESTED.
+    interval (for the COUNTS ``stats.count_mean_ci``: clipped at 0, and the exact Poisson bound for
+    a sample without a single event) and whether the simulated mean is inside it; a two-sample KS
+    test (simulated vs real) for the counts in KS_TESTED.
 
     ``real``: one row per real session (``study_population.session_rates``).
     """
@@ -160,7 +191,7 @@ def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:
         for sim_col, real_col in COMPARED.items():
             d = stats.describe(g[sim_col])
             rd = stats.describe(r[real_col])
-            _, lo, hi, _ = stats.mean_ci(r[real_col])
+            _, lo, hi, _ = (stats.count_mean_ci if sim_col in COUNTS else stats.mean_ci)(r[real_col])
             inside = bool(lo <= d["mean"] <= hi) if np.isfinite(lo) else False
             ks_p = np.nan
             if sim_col in KS_TESTED:
@@ -195,13 +226,18 @@ def failures(cmp: pd.DataFrame) -> list[str]:
         if np.isfinite(r.ks_p) and r.ks_p <= KS_ALPHA:
             why.append(f"KS p = {r.ks_p:.3f}")
         if why:
-            out.append(f"{r.pattern} {r.metric} ({'; '.join(why)})")
+            fold = f"fold {r.fold} " if hasattr(r, "fold") else ""
+            out.append(f"{fold}{r.pattern} {r.metric} ({'; '.join(why)})")
     return out
 
 
 def markdown(cmp: pd.DataFrame) -> str:
-    """The comparison as a Markdown table: simulated mean, real mean with its 95% CI, KS p, verdict."""
-    return tables.markdown(pd.DataFrame({
+    """The comparison as a Markdown table: simulated mean, real mean with its 95% CI, KS p, verdict
+    (held-out rows: their fold and shift first)."""
+    lead = {"fold": list(cmp.fold), "shift": list(cmp["shift"])} if "fold" in cmp else {}
+    tail = {"training sessions as the model": [f"{m:.2f} {'pass' if p else 'FAIL'}" for m, p in
+                                               zip(cmp.train_mean, cmp.train_passes)]} if "train_mean" in cmp else {}
+    return tables.markdown(pd.DataFrame(lead | {
         "pattern": list(cmp.pattern),
         "metric": list(cmp.metric),
         "simulated mean (sd)": [f"{m:.2f} ({s:.2f})" for m, s in zip(cmp.sim_mean, cmp.sim_sd)],
@@ -211,4 +247,4 @@ def markdown(cmp: pd.DataFrame) -> str:
         "KS p": ["—" if not np.isfinite(p) else f"{p:.3f}" for p in cmp.ks_p],
         "N sim / real": [f"{a} / {b}" for a, b in zip(cmp.n_sim, cmp.n_real)],
         "check": ["pass" if x else "FAIL" for x in cmp.passes],
-    }))
+    } | tail))

@@ -8,7 +8,7 @@ import sys
 import pandas as pd
 import pytest
 
-from hrcsim.userstudy import compare, data as study_data
+from hrcsim.userstudy import compare, data as study_data, fit
 
 DEV = study_data.default_study_dir() / "dev"
 pytestmark = pytest.mark.skipif(not DEV.is_dir(), reason="study data not beside the repository")
@@ -55,8 +55,6 @@ def test_failures_name_the_statistic_and_the_reason():
 @pytest.mark.slow
 def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
     """A 3-fold split of the dev participants: humans fitted on two folds, compared with the third."""
-    import dataclasses
-
     import numpy as np
 
     from hrcsim.app import configs
@@ -66,15 +64,22 @@ def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
     folds = np.arange(len(ids)) % 3
     obj = configs.prepare(configs.compose(["population=study", "planner=adaptive", "dynamics=event", "n_humans=6",
                                            "solver.processes=1", f"population.data={DEV}"]))
-    for k in range(3):
-        train, test = ids[folds != k], ids[folds == k]
-        # The shift is calibrated on the training sessions only (two grid values keep the test short).
-        shift, scores = compare.calibrate_shift(obj, obj.planner, fit_ids=train, shifts=compare.SHIFT_GRID[1:3])
-        assert set(scores) == set(compare.SHIFT_GRID[1:3]) and scores[shift] == max(scores.values())
-        fold = dataclasses.replace(obj, population=dataclasses.replace(obj.population, assign_logit_shift=shift))
-        _, _, cmp = compare.run(fold, fold.planner, fit_ids=train, check_ids=test)
-        n_test = frames.tasks[frames.tasks["id"].isin(test)].groupby("pattern").size()
-        for pat, g in cmp.groupby("pattern"):
-            assert (g.n_real == n_test[pat]).all()
-            assert (g.n_sim == 6).all()
-        assert cmp.inside_ci.dtype == bool and cmp.ks_p.notna().sum() == 6
+    # Two grid values of the shift keep the test short; each fold calibrates on its training sessions.
+    held = compare.held_out(obj, obj.planner, 3, shifts=compare.SHIFT_GRID[1:3])
+    assert sorted(set(held.fold)) == [0, 1, 2] and set(held["shift"]) <= set(compare.SHIFT_GRID[1:3])
+    for k, g in held.groupby("fold"):
+        n_test = frames.tasks[frames.tasks["id"].isin(ids[folds == k])].groupby("pattern").size()
+        for pat, h in g.groupby("pattern"):
+            assert (h.n_real == n_test[pat]).all() and (h.n_sim == 6).all()
+        assert g.inside_ci.dtype == bool and g.ks_p.notna().sum() == 6
+    # The fold's real sample is its own sessions, not all of dev: fold means differ from each other.
+    means = held[held.metric == "makespan"].pivot(index="fold", columns="pattern", values="real_mean")
+    assert means.nunique().min() == 3
+    assert all(f.startswith("fold ") for f in compare.failures(held))
+    # The ceiling: the training sessions' real means, checked against the fold as the simulation is.
+    assert held.train_passes.dtype == bool and held.train_mean.notna().all()
+    rates = fit.session_rates(frames)
+    b0 = rates[rates["id"].isin(ids[folds != 0]) & (rates["pattern"] == "B")]["robot_assigned"].mean()
+    row = held[(held.fold == 0) & (held.pattern == "B") & (held.metric == "n_assigned_to_human")]
+    assert float(row.train_mean.iloc[0]) == pytest.approx(b0)
+    assert "| fold | shift |" in compare.markdown(held)
