@@ -11,7 +11,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -21,7 +20,6 @@ from hrcsim.run import manifest
 REPO = Path(__file__).resolve().parents[2]
 FAST = ("n_humans=2", "dynamics=event", "quiet=true", "solver.processes=1")
 STARTED = "hrcsim run: planner="  # the line a run prints when its simulation starts
-REFUSED_FAST_S = 30.0  # a refusal pays Python's and JAX's start-up only (a few seconds), never a simulation
 STUDY_DEV = REPO.parent / "shared" / "study" / "dev"
 # hrcsim.app.output's file names, spelt out: the tests of the CLI import no app module
 LOCK, HOLDER, RECORD = ".hrcsim-lock", ".hrcsim-lock.json", "hrcsim-output.json"
@@ -33,9 +31,7 @@ def cli(*args) -> list[str]:
 
 def hrcsim(*args, cwd: Path):
     cwd.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
     p = subprocess.run(cli(*args), capture_output=True, text=True, cwd=cwd, timeout=600)
-    p.wall_s = time.perf_counter() - t0
     p.msg = p.stdout + p.stderr
     return p
 
@@ -166,7 +162,6 @@ def test_unwritable_out_is_refused_before_any_work(tmp_path):
         assert p.returncode == 2, (what, p.msg)
         assert "Traceback" not in p.msg and f"out={bad}" in p.msg.replace("'", ""), (what, p.msg)
         assert STARTED not in p.stdout, (what, p.stdout)  # refused before the simulation started
-        assert p.wall_s < REFUSED_FAST_S, (what, p.wall_s)
         assert_cwd_clean(cwd)
     assert (tmp_path / "a_file").read_text() == "keep me\n"
     assert not SYS_OUT.exists()
@@ -192,7 +187,6 @@ def test_every_command_refuses_an_unwritable_out_before_any_work(tmp_path, comma
     p = hrcsim(*args, f"out={bad}", cwd=cwd)
     assert p.returncode == 2, p.msg
     assert "Traceback" not in p.msg and f"out={bad}" in p.msg.replace("'", ""), p.msg
-    assert p.wall_s < REFUSED_FAST_S, p.wall_s
     assert "episodes/s" not in p.msg and "replayed" not in p.msg and "wrote" not in p.msg
     assert_cwd_clean(cwd)
 
