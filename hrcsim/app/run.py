@@ -7,6 +7,8 @@ from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
+import pandas as pd
+
 from hrcsim import stats
 from hrcsim.app import output, progress
 from hrcsim.app.configs import prepare
@@ -203,7 +205,7 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
         print(f"  held out: {k} folds of the participants (fitted and calibrated on the others; shifts "
               f"{list(compare.SHIFT_GRID)})")
         with progress.Episodes(quiet=obj.quiet) as bar:
-            held = compare.held_out(obj, obj.planner, int(k), progress=bar)
+            held, held_eps = compare.held_out(obj, obj.planner, int(k), progress=bar)
         held_table = compare.markdown(held)
         print(held_table)
         held_failed = compare.failures(held)
@@ -212,6 +214,9 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
                         + f"\n  the training sessions themselves in place of the simulated humans: "
                         f"{int(held.train_passes.sum())} of {len(held)} pass")
         print(held_verdict)
+        for line in health.assess(obj, held_eps).lines():
+            print("  held out: " + line)
+        h = health.assess(obj, pd.concat([episodes, held_eps], ignore_index=True))  # the run's: fit and folds
         paths.append(results.write_parquet(held, out / "study_heldout.parquet"))
         (out / "study_heldout.md").write_text(
             f"# Simulated study population vs held-out dev sessions ({k} folds)\n\n" + held_table + "\n\n"

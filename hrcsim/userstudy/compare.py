@@ -148,8 +148,9 @@ def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID) -> tuple[
     return best, scores
 
 
-def held_out(cfg, planner_cfg, k: int, shifts=SHIFT_GRID, progress=None) -> pd.DataFrame:
-    """The comparison on k held-out folds of the participants, one after the other.
+def held_out(cfg, planner_cfg, k: int, shifts=SHIFT_GRID, progress=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The comparison on k held-out folds of the participants, one after the other; (comparison,
+    the folds' simulated episodes with their ``fold``).
 
     Participants sorted by id, fold = index mod k. For each fold the humans are fitted, and the
     assignment shift calibrated (``calibrate_shift`` over ``shifts``), on the other folds'
@@ -163,18 +164,19 @@ def held_out(cfg, planner_cfg, k: int, shifts=SHIFT_GRID, progress=None) -> pd.D
     rates = study_population.session_rates(frames)
     ids = np.array(sorted(set(frames.tasks["id"])))
     folds = np.arange(len(ids)) % k
-    out = []
+    out, eps = [], []
     for f in range(k):
         train, test = ids[folds != f], ids[folds == f]
         shift, _ = calibrate_shift(cfg, planner_cfg, fit_ids=train, shifts=shifts)
         c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=shift))
-        _, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test)
+        ep, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test)
+        eps.append(ep.assign(fold=f))
         as_model = rates[rates["id"].isin(set(train))].rename(columns={v: m for m, v in COMPARED.items()})
         ceiling = compare(as_model[as_model["pattern"].isin(set(cmp.pattern))], rates[rates["id"].isin(set(test))])
         cmp = cmp.merge(ceiling[["pattern", "metric", "sim_mean", "passes"]].rename(
             columns={"sim_mean": "train_mean", "passes": "train_passes"}), on=["pattern", "metric"], how="left")
         out.append(cmp.assign(fold=f, shift=shift))
-    return pd.concat(out, ignore_index=True)
+    return pd.concat(out, ignore_index=True), pd.concat(eps, ignore_index=True)
 
 
 def compare(episodes: pd.DataFrame, real: pd.DataFrame) -> pd.DataFrame:

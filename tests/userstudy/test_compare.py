@@ -41,6 +41,27 @@ def test_run_population_study_writes_the_comparison(tmp_path):
     assert ("failing:" in p.stdout) == (not cmp.passes.all())
 
 
+@pytest.mark.slow
+def test_run_population_study_with_held_out_folds_writes_them(tmp_path):
+    out = tmp_path / "study"
+    p = subprocess.run(
+        [sys.executable, "-m", "hrcsim.cli", "run", "population=study", "n_humans=2", "population.held_out_folds=2",
+         "solver.processes=1", f"out={out}", "quiet=true"],
+        capture_output=True, text=True, timeout=900,
+    )
+    assert p.returncode == 0, p.stderr
+    held = pd.read_parquet(out / "study_heldout.parquet")
+    assert sorted(set(held.fold)) == [0, 1] and len(held) == 2 * 3 * len(compare.COMPARED)
+    assert f"held out: {int(held.passes.sum())} of {len(held)} checks pass" in p.stdout
+    assert f"in place of the simulated humans: {int(held.train_passes.sum())} of {len(held)} pass" in p.stdout
+    assert "held out: health: ok" in p.stdout
+    md = (out / "study_heldout.md").read_text()
+    assert "| fold | shift |" in md and "training sessions as the model" in md
+    import json
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "study_heldout.parquet" in json.dumps(manifest)
+
+
 def test_failures_name_the_statistic_and_the_reason():
     cmp = pd.DataFrame([
         dict(pattern="B", metric="n_assigned_to_robot", sim_mean=2.0, real_ci_lo=3.7, real_ci_hi=5.9,
@@ -65,7 +86,8 @@ def test_held_out_folds_fit_on_the_others_and_check_on_their_own():
     obj = configs.prepare(configs.compose(["population=study", "planner=adaptive", "dynamics=event", "n_humans=6",
                                            "solver.processes=1", f"population.data={DEV}"]))
     # Two grid values of the shift keep the test short; each fold calibrates on its training sessions.
-    held = compare.held_out(obj, obj.planner, 3, shifts=compare.SHIFT_GRID[1:3])
+    held, eps = compare.held_out(obj, obj.planner, 3, shifts=compare.SHIFT_GRID[1:3])
+    assert sorted(set(eps.fold)) == [0, 1, 2] and len(eps) == 3 * 3 * 6 and (eps.status == "done").all()
     assert sorted(set(held.fold)) == [0, 1, 2] and set(held["shift"]) <= set(compare.SHIFT_GRID[1:3])
     for k, g in held.groupby("fold"):
         n_test = frames.tasks[frames.tasks["id"].isin(ids[folds == k])].groupby("pattern").size()
