@@ -87,14 +87,16 @@ def episode_oep(episodes: pd.DataFrame, traj: pd.DataFrame, prior_p_f: float) ->
     return out
 
 
-def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
+def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None, frames=None, rates=None):
     """Simulate every pattern of ``population.patterns``; (episodes, trajectories, comparison).
 
     ``fit_ids`` / ``check_ids``: participant ids the humans are fitted on and
     the real sessions compared with (default: every dev session, both); a
-    held-out fold fits on the others and checks on its own.
+    held-out fold fits on the others and checks on its own. ``frames`` / ``rates``: the study's
+    logs and ``session_rates`` when the caller has them already (read from ``study_dir`` if not).
     """
-    frames = study_data.load_study(study_dir(cfg))
+    if frames is None:
+        frames = study_data.load_study(study_dir(cfg))
     pop = cfg.population
     fit = study_population.fit_population(frames, ids=fit_ids, assign_shift=float(pop.assign_logit_shift),
                                           follow_shift=float(pop.follow_logit_shift))
@@ -116,7 +118,8 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None):
     episodes = pd.concat(eps, ignore_index=True)
     traj = pd.concat(trs, ignore_index=True)
     episodes["oep"] = episode_oep(episodes, traj, float(cfg.estimator.prior_f))
-    rates = study_population.session_rates(frames)
+    if rates is None:
+        rates = study_population.session_rates(frames)
     if check_ids is not None:
         rates = rates[rates["id"].isin(set(check_ids))]
     return episodes, traj, compare(episodes, rates)
@@ -132,7 +135,8 @@ def calibration_score(cmp: pd.DataFrame) -> tuple[int, float]:
     return int(cmp.passes.sum()), -float(d[cmp.metric != "makespan"].sum())
 
 
-def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID) -> tuple[float, dict]:
+def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID, frames=None, rates=None
+                    ) -> tuple[float, dict]:
     """The ``population.assign_logit_shift`` of ``shifts`` whose simulated humans, fitted on
     ``fit_ids``, best match the same sessions (``calibration_score``); and every shift's score.
 
@@ -142,7 +146,7 @@ def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID) -> tuple[
     scores = {}
     for shift in shifts:
         c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=float(shift)))
-        _, _, cmp = run(c, planner_cfg, fit_ids=fit_ids, check_ids=fit_ids)
+        _, _, cmp = run(c, planner_cfg, fit_ids=fit_ids, check_ids=fit_ids, frames=frames, rates=rates)
         scores[float(shift)] = calibration_score(cmp)
     best = max(scores, key=lambda k: scores[k])
     return best, scores
@@ -167,9 +171,10 @@ def held_out(cfg, planner_cfg, k: int, shifts=SHIFT_GRID, progress=None) -> tupl
     out, eps = [], []
     for f in range(k):
         train, test = ids[folds != f], ids[folds == f]
-        shift, _ = calibrate_shift(cfg, planner_cfg, fit_ids=train, shifts=shifts)
+        shift, _ = calibrate_shift(cfg, planner_cfg, fit_ids=train, shifts=shifts, frames=frames, rates=rates)
         c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=shift))
-        ep, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test)
+        ep, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test, frames=frames,
+                         rates=rates)
         eps.append(ep.assign(fold=f))
         as_model = rates[rates["id"].isin(set(train))].rename(columns={v: m for m, v in COMPARED.items()})
         ceiling = compare(as_model[as_model["pattern"].isin(set(cmp.pattern))], rates[rates["id"].isin(set(test))])
