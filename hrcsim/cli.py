@@ -32,6 +32,8 @@ EXIT_USER_ERROR = 2  # a user's mistake: any config error (Hydra's included), a 
 EXIT_INTERNAL = 1  # an error of hrcsim itself (Python's and Hydra's code for an uncaught exception)
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 EXIT_INCOMPLETE = EXIT_INTERNAL  # a sweep that ended with cells missing (a cell failed)
+# A Ctrl-C dropped in a finalizer is raised again this long after (the callback has returned by then).
+REDELIVER_AFTER_S = 0.05
 
 SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [hydra overrides]
 
@@ -241,7 +243,35 @@ COMMANDS = {"offline": cmd_offline, "replay": cmd_replay, "sweep": cmd_sweep, "r
 HYDRA_APPS = {"run": task_run, "study": task_study, "render": task_render}
 
 
+def redeliver_lost_interrupts() -> None:
+    """Make a Ctrl-C stop the command wherever it lands.
+
+    Python prints and drops a KeyboardInterrupt raised inside a finalizer or a weakref callback
+    (it goes to ``sys.unraisablehook``), and the command would run on as if never interrupted.
+    This hook delivers it to the main thread again, from a thread of its own started without
+    waiting (the hook must not block: the interrupt would land in it), REDELIVER_AFTER_S later, so
+    that it is raised once that callback has returned, like an interrupt anywhere else. Other
+    unraisable errors go to the previous hook."""
+    import _thread
+    import time
+
+    previous = sys.unraisablehook
+
+    def later():
+        time.sleep(REDELIVER_AFTER_S)
+        _thread.interrupt_main()
+
+    def hook(unraisable):
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            _thread.start_new_thread(later, ())
+            return
+        previous(unraisable)
+
+    sys.unraisablehook = hook
+
+
 def main(argv: list[str] | None = None) -> int:
+    redeliver_lost_interrupts()
     try:
         return _main(argv)
     except KeyboardInterrupt:

@@ -232,3 +232,38 @@ def test_an_internal_error_exits_1_and_a_user_error_2(tmp_path, monkeypatch):
         with pytest.raises(SystemExit) as exc:
             cli.main(["run", "n_humans=1", "dynamics=event", f"out={tmp_path / fault.__name__}"])
         assert exc.value.code == code
+
+
+LOST_INTERRUPT = """
+import signal, sys, time, weakref
+signal.signal(signal.SIGINT, signal.default_int_handler)
+if sys.argv[1] == "hook":
+    from hrcsim import cli
+    cli.redeliver_lost_interrupts()
+
+class Held:
+    pass
+
+def callback(ref):
+    raise KeyboardInterrupt  # as a Ctrl-C does when it lands in a weakref callback
+
+held = Held()
+ref = weakref.ref(held, callback)
+try:
+    del held  # the callback runs; Python drops what it raises
+    t0 = time.time()
+    while time.time() - t0 < float(sys.argv[2]):
+        time.sleep(0.01)
+    print("ran on")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+@pytest.mark.parametrize("mode, wait_s, outcome", [("plain", "1", "ran on"), ("hook", "60", "interrupted")])
+def test_an_interrupt_dropped_in_a_callback_is_delivered_again(mode, wait_s, outcome):
+    """Without the hook Python drops the KeyboardInterrupt and the program runs on; with it, it stops."""
+    p = subprocess.run([sys.executable, "-c", LOST_INTERRUPT, mode, wait_s], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == outcome, (p.stdout, p.stderr)
