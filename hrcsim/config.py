@@ -402,6 +402,7 @@ ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
 FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
+STARTABLE_TIES = ("solver", "robot", "human")
 KINEMATICS = ("room", "nominal")
 
 # Sizes: each bound says what grows with the key, so a typo fails here rather than in an allocation.
@@ -635,6 +636,11 @@ class PlannerConfig:
         "schedules differ in it: shortest = the shortest one; human_assigned = a subtask the human assigned to "
         "the robot first, then the shortest (the study robot's serving rate, docs/model.md)",
     )
+    startable_ties: str = param(
+        "solver", OneOf(STARTABLE_TIES), "among allocations of equal cost and human time, who gets the spots the "
+        "robot could start now: solver = whichever CP-SAT finds; robot = the robot (the human gets later spots of "
+        "the chains); human = the human (the tables move with it: docs/model.md)",
+    )
     fixed_allocation: str = param(
         "spec", OneOf(FIXED_ALLOCATION), "the allocation of a non-adaptive planner: spec = SPEC §6's costs with the "
         "fixed p_f, p_e; reference = the 2022 code's non-adaptive block (t_h; t_r (1 + x_human); no error term)",
@@ -661,6 +667,10 @@ class SolverConfig:
                        "how the CP-SAT models are written: proto = straight into the CpModelProto (fast); "
                        "reference = through cp_model's modelling layer; the same models either way")
     schedule_memo: bool = param(True, BOOL, "reuse a schedule across decisions that differ only in beliefs (exact)")
+    allocation: str = param("items", OneOf(("items", "classes")),
+                            "the allocation model: items = one boolean per remaining subtask; classes = one count "
+                            "per class of subtasks alike in costs, time and who may do them (the same optimum, "
+                            "faster; needs planner.startable_ties robot or human)")
     max_fallback_share: float = param(
         0.0, Num(0.0, 1.0, noun="a share"),
         "share of a run's decisions that may get the greedy fallback plan (no CP-SAT plan in the limits) before "

@@ -179,6 +179,14 @@ def _held_out_study_only(c):
                f"{c.population.kind!r}: null (held-out folds are of the real study's participants; population=study)")
 
 
+@rule("solver.allocation", "planner.startable_ties")
+def _classes_need_a_tie_rule(c):
+    if c.solver.allocation == "classes" and c.planner.startable_ties == "solver":
+        yield ("solver.allocation='classes': allowed with planner.startable_ties='solver': no; set "
+               "planner.startable_ties to robot or human (the class model has no search order among tied "
+               "spots to leave the choice to, and its own choice moves the tables: docs/model.md, \"Interchangeable subtasks\")")
+
+
 @rule("dynamics.kinematics", "dynamics.name")
 def _mjx_room_only(c):
     kin = c.dynamics.kinematics

@@ -181,11 +181,17 @@ def test_sim2022_stock_must_cover_the_pattern():
     (["population=study", "dynamics=mjx"], "population.think_time=True: allowed with dynamics=mjx: false"),
     (["population.held_out_folds=3"], "population.held_out_folds=3: allowed with population.kind='cell': null"),
     (["scenario.robot_table.green=RT9"], "scenario.robot_table.green='RT9': allowed: an entry of scenario.robot_trip_m"),
+    (["solver.allocation=classes"], "solver.allocation='classes': allowed with planner.startable_ties='solver': no"),
 ])
 def test_rules_across_keys(overrides, words):
     with pytest.raises(validate.ConfigError) as e:
         validate.check(compose_cfg(*overrides))
     assert words in str(e.value)
+
+
+def test_the_class_allocation_passes_with_an_explicit_tie_rule():
+    for ties in ("robot", "human"):
+        validate.check(compose_cfg("solver.allocation=classes", f"planner.startable_ties={ties}"))
 
 
 def test_planner_options_pass_and_an_adaptive_planner_ignores_fixed_beliefs():

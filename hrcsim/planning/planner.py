@@ -110,7 +110,14 @@ ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
 FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
+# planner.startable_ties: among allocations equal in z and human time, who gets the spots the robot could
+# start now: left to the search (solver), or the robot (the human gets later spots), or the human.
+STARTABLE_TIES = ("solver", "robot", "human")
 BUILDS = ("proto", "reference")  # solver.build: how the CP-SAT models are written (the same models either way)
+# solver.allocation: one boolean per remaining subtask ("items"), or one count per class of subtasks
+# that the allocation model cannot tell apart ("classes": the same optimum, found faster; ties are
+# broken by the canonical rule of ``q_from_counts`` instead of by the search).
+ALLOCATIONS = ("items", "classes")
 
 
 @dataclass(frozen=True)
@@ -126,7 +133,9 @@ class Rules:
     ``reference_fixed``: a non-adaptive decision's allocation is the 2022 code's
     non-adaptive block (human t_h, robot t_r (1 + x_human), no p_e term).
     ``first_action``: the tie-break among makespan-optimal schedules for the
-    robot's first action (``first_action_ties``).
+    robot's first action (``first_action_ties``). ``startable_ties``: the
+    tie-break among allocations of equal z and human time for the spots in U
+    (``allocation_tiebreak``).
     """
 
     keep_startable: str = "no_correction"
@@ -138,12 +147,14 @@ class Rules:
     release_on_selection: bool = False
     reference_fixed: bool = False
     first_action: str = "shortest"
+    startable_ties: str = "solver"
 
     def key(self) -> bytes:
         return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
                 f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
                 f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}"
-                f"{int(self.reference_fixed)}{FIRST_ACTION.index(self.first_action)}").encode()
+                f"{int(self.reference_fixed)}{FIRST_ACTION.index(self.first_action)}"
+                f"{STARTABLE_TIES.index(self.startable_ties)}").encode()
 
 
 DEFAULT_RULES = Rules()
@@ -162,6 +173,7 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         assign_lag_s=float(getattr(planner_cfg, "assign_lag_s", d.assign_lag_s)),
         release_on_selection=bool(release_on_selection),
         first_action=str(getattr(planner_cfg, "first_action", d.first_action)),
+        startable_ties=str(getattr(planner_cfg, "startable_ties", d.startable_ties)),
     )
     if r.assign_when not in ASSIGN_WHEN:
         raise ValueError(f"planner.assign_when={r.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
@@ -171,7 +183,19 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         raise ValueError(f"planner.robot_switch={r.robot_switch!r}: allowed: {list(ROBOT_SWITCH)}")
     if r.first_action not in FIRST_ACTION:
         raise ValueError(f"planner.first_action={r.first_action!r}: allowed: {list(FIRST_ACTION)}")
+    if r.startable_ties not in STARTABLE_TIES:
+        raise ValueError(f"planner.startable_ties={r.startable_ties!r}: allowed: {list(STARTABLE_TIES)}")
     return r
+
+
+def allocation_tiebreak(rules: Rules, n_items: int) -> tuple[int, int]:
+    """(w, s): the allocation objective becomes w * (weight * z + human time) + s * (the human's spots in U).
+
+    With ``startable_ties=solver`` (w, s) = (1, 0), the objective as it was. Otherwise s = +1 (robot) or
+    -1 (human) and w = n_items + 1 > |s * count|, so z and human time stay first."""
+    if rules.startable_ties == "solver":
+        return 1, 0
+    return n_items + 1, (1 if rules.startable_ties == "robot" else -1)
 
 
 @dataclass(frozen=True)
@@ -201,6 +225,7 @@ class SolveParams:
     num_workers: int = 1
     presolve: bool = False  # off: about a third faster on these small models, same optima
     deterministic_limit: float = 0.0  # CP-SAT deterministic time units; 0 = none (reproducible limit)
+    allocation: str = "items"  # solver.allocation (ALLOCATIONS)
 
 
 @dataclass(frozen=True)
@@ -404,6 +429,8 @@ def _allocate(
             return None, "infeasible"
         return q_out, STATUS_OPTIMAL
     ch, cr, load = allocation_costs(inst, scale)
+    if params.allocation == "classes" and not clauses:
+        return _allocate_classes(inst, idx, ch, cr, load, params)
     m = _Model()
     q = {i: m.new_bool_var(f"q{i}") for i in idx}
     for i in idx:
@@ -424,7 +451,11 @@ def _allocate(
         m.add_bool_or([q[i] if f[i] == Q_ROBOT else q[i].Not() for i in idx])
     human_time = sum(int(inst.dh[i]) * q[i] for i in idx)
     weight = int(inst.dh[idx].sum()) + 1  # keeps z primary over the human-time tie-break
-    m.minimize(weight * z + human_time)
+    w, sgn = allocation_tiebreak(inst.rules, len(idx))
+    if sgn:
+        m.minimize(w * (weight * z + human_time) + sgn * sum(q[i] for i in u))
+    else:
+        m.minimize(weight * z + human_time)
     solver = _solver(params)
     res = _run(solver, m, params)
     if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
@@ -432,6 +463,66 @@ def _allocate(
     for i in idx:
         q_out[i] = int(solver.boolean_value(q[i]))
     return q_out, STATUS_OPTIMAL if res == cp_model.OPTIMAL else STATUS_FEASIBLE
+
+
+def allocation_classes(inst: Instance, idx: Sequence[int], ch: np.ndarray, cr: np.ndarray) -> list[list[int]]:
+    """The remaining subtasks grouped by all that the allocation model reads of one: its two costs,
+    its human time, who may do it and whether it is startable. Classes in the order of their first
+    spot, spots in index order (a chain's spots in chain order)."""
+    groups: dict[tuple, list[int]] = {}
+    for i in idx:
+        k = (int(ch[i]), int(cr[i]), int(inst.dh[i]), bool(inst.robot_can[i]), bool(inst.human_can[i]),
+             bool(inst.startable[i]))
+        groups.setdefault(k, []).append(int(i))
+    return list(groups.values())
+
+
+def class_bounds(inst: Instance, group: Sequence[int]) -> tuple[int, int]:
+    """How many spots of a class may go to the human: all if the robot may do none, none if the human may do none."""
+    i = group[0]
+    return (0 if inst.robot_can[i] else len(group)), (len(group) if inst.human_can[i] else 0)
+
+
+def q_from_counts(groups: Sequence[Sequence[int]], counts: Sequence[int], n_spots: int = task.N_SPOTS) -> np.ndarray:
+    """The allocation of a class solution: the first ``count`` spots of each class (lowest index,
+    so earliest in its chain) to the human, the rest to the robot."""
+    q = np.full(n_spots, NOT_IN_I, dtype=np.int64)
+    for g, n in zip(groups, counts):
+        q[list(g)] = Q_ROBOT
+        q[list(g[: int(n)])] = Q_HUMAN
+    return q
+
+
+def _allocate_classes(inst: Instance, idx, ch, cr, load: int, params: SolveParams):
+    """The allocation model over classes of interchangeable subtasks (solver.allocation=classes).
+
+    Subtasks alike in everything the model reads are interchangeable in it, so one count per class
+    replaces their booleans: the same optimal z and human time, without the search through their
+    permutations. Used only without no-good clauses (a clause names single subtasks)."""
+    groups = allocation_classes(inst, idx, ch, cr)
+    m = _Model()
+    n = [m.new_int_var(*class_bounds(inst, g), f"n{g[0]}") for g in groups]
+    ub = int(max(ch[idx].sum(), cr[idx].sum() + load))
+    z = m.new_int_var(0, ub, "z")
+    m.add(z >= sum(int(ch[g[0]]) * x for g, x in zip(groups, n)))
+    m.add(z >= sum(int(cr[g[0]]) * (len(g) - x) for g, x in zip(groups, n)) + load)
+    u = [(g, x) for g, x in zip(groups, n) if inst.startable[g[0]]]
+    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
+    if u and keep:
+        m.add(sum(x for _, x in u) <= sum(len(g) for g, _ in u) - 1)
+    weight = int(inst.dh[idx].sum()) + 1
+    human_time = sum(int(inst.dh[g[0]]) * x for g, x in zip(groups, n))
+    w, sgn = allocation_tiebreak(inst.rules, len(idx))
+    if sgn:
+        m.minimize(w * (weight * z + human_time) + sgn * sum(x for _, x in u))
+    else:
+        m.minimize(weight * z + human_time)
+    solver = _solver(params)
+    res = _run(solver, m, params)
+    if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return None, solver.status_name(res).lower()
+    q = q_from_counts(groups, [solver.value(x) for x in n])
+    return q, STATUS_OPTIMAL if res == cp_model.OPTIMAL else STATUS_FEASIBLE
 
 
 def allocate(
@@ -686,7 +777,10 @@ class Planner:
             num_workers=int(solver_cfg.num_search_workers),
             presolve=bool(getattr(solver_cfg, "presolve", False)),
             deterministic_limit=float(getattr(solver_cfg, "deterministic_limit", 0.0)),
+            allocation=str(getattr(solver_cfg, "allocation", "items")),
         )
+        if self.params.allocation not in ALLOCATIONS:
+            raise ValueError(f"solver.allocation={self.params.allocation!r}: allowed: {list(ALLOCATIONS)}")
         self.max_retries = int(solver_cfg.max_retries)
         self.use_cache = bool(solver_cfg.cache)
         self.cache: dict[bytes, Plan] = {}

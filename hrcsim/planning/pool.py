@@ -54,7 +54,7 @@ def plan_settings(solver_cfg) -> tuple:
     return tuple(
         (k, getattr(solver_cfg, k, None))
         for k in ("cost_scale", "time_limit_s", "deterministic_limit", "seed", "num_search_workers",
-                  "presolve", "max_retries")
+                  "presolve", "max_retries", "allocation")
     )
 
 

@@ -228,10 +228,41 @@ def allocation_proto(inst: pm.Instance, scale: int, idx: list, clauses: list):
     for f in clauses:
         cons.add().bool_or.literals.extend([qv[i] if f[i] == pm.Q_ROBOT else -qv[i] - 1 for i in idx])
     weight = sum(dh[i] for i in idx) + 1
-    t = {qv[i]: dh[i] for i in idx}
-    t[z] = weight
+    w, sgn = pm.allocation_tiebreak(inst.rules, len(idx))
+    t = {qv[i]: dh[i] * w + (sgn if startable[i] else 0) for i in idx}
+    t[z] = weight * w
     _objective(p, t)
     return p, qv
+
+
+def allocation_classes_proto(inst: pm.Instance, scale: int, idx: list):
+    """The proto of ``planner._allocate_classes``'s model, and its classes (variable k counts class k)."""
+    ch, cr, load = pm.allocation_costs(inst, scale)
+    groups = pm.allocation_classes(inst, idx, ch, cr)
+    ch, cr, dh = ch.tolist(), cr.tolist(), inst.dh.tolist()
+    p = cmh.CpModelProto()
+    cons = p.constraints
+    for g in groups:
+        _add_var(p.variables, f"n{g[0]}", *pm.class_bounds(inst, g))
+    z = len(groups)
+    ub = int(max(sum(ch[i] for i in idx), sum(cr[i] for i in idx) + load))
+    _add_var(p.variables, "z", 0, ub)
+    t = {k: -ch[g[0]] for k, g in enumerate(groups)}
+    t[z] = 1
+    _add_linear(cons, t, 0, INT_MAX)
+    t = {k: cr[g[0]] for k, g in enumerate(groups)}
+    t[z] = 1
+    _add_linear(cons, t, sum(cr[g[0]] * len(g) for g in groups) + load, INT_MAX)
+    u = [k for k, g in enumerate(groups) if inst.startable[g[0]]]
+    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
+    if u and keep:
+        cons.append(_linear({k: 1 for k in u}, INT_MIN, sum(len(groups[k]) for k in u) - 1))
+    weight = sum(dh[i] for i in idx) + 1
+    w, sgn = pm.allocation_tiebreak(inst.rules, len(idx))
+    t = {k: dh[g[0]] * w + (sgn if inst.startable[g[0]] else 0) for k, g in enumerate(groups)}
+    t[z] = weight * w
+    _objective(p, t)
+    return p, groups
 
 
 def allocate(
@@ -249,6 +280,14 @@ def allocate(
         if any(all(x == pm.NOT_IN_I for x in f) for f in clauses):
             return None, "infeasible"
         return q_out, pm.STATUS_OPTIMAL
+    if params.allocation == "classes" and not clauses:
+        proto, groups = allocation_classes_proto(inst, scale, idx)
+        r, status = solve(proto, params)
+        if status not in (_OPTIMAL, _FEASIBLE):
+            return None, _STATUS_NAMES[status].lower()
+        sol = r.solution
+        q_out = pm.q_from_counts(groups, [sol[k] for k in range(len(groups))])
+        return q_out, pm.STATUS_OPTIMAL if status == _OPTIMAL else pm.STATUS_FEASIBLE
     proto, qv = allocation_proto(inst, scale, idx, clauses)
     r, status = solve(proto, params)
     if status not in (_OPTIMAL, _FEASIBLE):

@@ -165,6 +165,105 @@ def test_allocation_matches_brute_force(scen, seed):
         assert (q[u] == P.Q_ROBOT).any()
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_class_allocation_finds_the_brute_force_optimum_with_earliest_spots_to_the_human(scen, seed):
+    """solver.allocation=classes: the same (z, human time) as enumeration on every decision, and in
+    each class of interchangeable subtasks the human's spots are its first ones."""
+    rng = np.random.default_rng(1000 + seed)
+    d = random_decision(rng, scen, n_left=int(rng.integers(3, 11)))
+    (z_best, h_best), (ch, cr, load, th, idx, u) = brute_force_allocation(d)
+    inst = P.prepare(d, SCALE)
+    params = P.SolveParams(allocation="classes")
+    for build in (P._allocate, proto.allocate):
+        q, status = build(inst, SCALE, [], params)
+        assert status == P.STATUS_OPTIMAL
+        qi = q[idx]
+        assert max(int((ch[idx] * qi).sum()), int((cr[idx] * (1 - qi)).sum()) + load) == z_best
+        assert int((th[idx] * qi).sum()) == h_best
+        pc, pr, _ = P.allocation_costs(inst, SCALE)
+        for g in P.allocation_classes(inst, idx, pc, pr):
+            v = q[g]
+            assert np.array_equal(v, np.sort(v)[::-1]), (g, v)  # human (1) spots before robot (0) spots
+        assert np.array_equal(q, P._allocate(inst, SCALE, [], params)[0])
+
+
+def test_class_allocation_groups_only_spots_the_model_cannot_tell_apart(scen):
+    d = random_decision(np.random.default_rng(5), scen, n_left=20, p_unavailable=0.0, p_misplaced=0.0,
+                        p_busy=0.0)
+    d = dataclasses.replace(d, human_can=np.arange(task.N_SPOTS) != 7)
+    inst = P.prepare(d, SCALE)
+    idx = np.flatnonzero(inst.in_i)
+    ch, cr, _ = P.allocation_costs(inst, SCALE)
+    groups = P.allocation_classes(inst, idx, ch, cr)
+    assert sorted(i for g in groups for i in g) == list(idx)
+    assert [7] in groups  # the one spot the human may not do stands alone
+    for g in groups:
+        for f in (ch, cr, inst.dh, inst.robot_can, inst.human_can, inst.startable):
+            assert len(set(np.asarray(f)[g].tolist())) == 1
+    assert len(groups) < len(idx)  # the study times repeat per workspace: classes do form
+    assert P.class_bounds(inst, [7]) == (0, 0)
+    assert np.array_equal(P.q_from_counts([[1, 2, 3], [9]], [2, 1])[[1, 2, 3, 9]], [1, 1, 0, 1])
+
+
+def test_class_allocation_leaves_no_good_retries_to_the_item_model(scen, monkeypatch):
+    real = P._schedule
+    seen = []
+
+    def first_fails(inst, q, params):
+        seen.append(np.array(q))
+        return None if len(seen) == 1 else real(inst, q, params)
+
+    _inject_schedule(monkeypatch, first_fails)
+    d = random_decision(np.random.default_rng(21), scen, n_left=12)
+    for build in P.BUILDS:
+        seen.clear()
+        plan = P.Planner(SolverConfig(cache=False, allocation="classes", build=build)).plan(d)
+        assert plan.retries == 1 and len(seen) == 2 and not np.array_equal(seen[0], seen[1])
+        check_plan(d, plan)
+
+
+@pytest.mark.parametrize("allocation", P.ALLOCATIONS)
+def test_startable_ties_decide_who_gets_the_spots_the_robot_could_start_now(scen, allocation):
+    """The last two spots of two chains, equal in every cost: the optimum gives the human two of the
+    four, at most one of them startable (the robot keeps one), and only the rule says which. With
+    ``robot`` the human gets the two later spots, with ``human`` one startable spot; z and the human
+    time are the brute-force optimum either way."""
+    d = random_decision(np.random.default_rng(3), scen, n_left=0)
+    state = np.full(task.N_SPOTS, task.PLACED_CORRECT)
+    state[[3, 4, 8, 9]] = task.INITIAL  # 3 and 8 are startable, 4 and 9 are not
+    d = dataclasses.replace(d, state=state, busy=np.zeros(task.N_SPOTS, int), human_remaining=0.0,
+                            t_h=np.full(task.N_SPOTS, 10.0), t_r=np.full(task.N_SPOTS, 10.0),
+                            robot_can=np.ones(task.N_SPOTS, bool), human_can=np.ones(task.N_SPOTS, bool),
+                            p_f=1.0, p_e=0.0)
+    (z_best, h_best), (ch, cr, load, th, idx, u) = brute_force_allocation(d)
+    assert list(idx) == [3, 4, 8, 9] and list(np.flatnonzero(u)) == [3, 8]
+    for ties in P.STARTABLE_TIES:
+        inst = P.prepare(dataclasses.replace(d, rules=P.Rules(startable_ties=ties)), SCALE)
+        for build in (P._allocate, proto.allocate):
+            q, _ = build(inst, SCALE, [], P.SolveParams(allocation=allocation))
+            qi = q[idx]
+            assert max(int((ch[idx] * qi).sum()), int((cr[idx] * (1 - qi)).sum()) + load) == z_best
+            assert int((th[idx] * qi).sum()) == h_best and qi.sum() == 2
+            human = set(np.flatnonzero(q == P.Q_HUMAN).tolist())
+            if ties == "robot":
+                assert human == {4, 9}, (build, human)
+            if ties == "human":
+                assert len(human & {3, 8}) == 1, (build, human)
+
+
+def test_startable_ties_are_part_of_the_cache_key(scen):
+    d = random_decision(np.random.default_rng(4), scen)
+    keys = {P.cache_key(dataclasses.replace(d, rules=P.Rules(startable_ties=t)), SCALE) for t in P.STARTABLE_TIES}
+    assert len(keys) == len(P.STARTABLE_TIES)
+    with pytest.raises(ValueError, match="planner.startable_ties='first'.*solver"):
+        P.rules_from_config(PlannerConfig(startable_ties="first"))
+
+
+def test_an_unknown_allocation_model_is_refused():
+    with pytest.raises(ValueError, match="solver.allocation='bits'.*items"):
+        P.Planner(SolverConfig(allocation="bits"))
+
+
 def test_no_good_cuts_exclude_allocations(scen):
     rng = np.random.default_rng(7)
     d = random_decision(rng, scen, n_left=3, p_unavailable=0.0, p_busy=0.0, p_misplaced=0.0)

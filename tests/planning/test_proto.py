@@ -62,9 +62,9 @@ def _generated(n: int, seed: int) -> list[pm.Decision]:
     rng = np.random.default_rng(seed)
     states = (task.INITIAL, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT, task.ASSIGNED_ROBOT_WRONG,
               task.PLACED_CORRECT, task.MISPLACED)
-    rule_sets = [pm.DEFAULT_RULES, pm.Rules(keep_startable="always", preassign=False),
+    rule_sets = [pm.DEFAULT_RULES, pm.Rules(keep_startable="always", preassign=False, startable_ties="robot"),
                  pm.Rules(robot_switch="tr_pf", correction_load=False, release_on_selection=True),
-                 pm.Rules(assign_when="needed", assign_lag_s=2.0, reference_fixed=True)]
+                 pm.Rules(assign_when="needed", assign_lag_s=2.0, reference_fixed=True, startable_ties="human")]
     out = []
     for k in range(n):
         state = rng.choice(states, size=task.N_SPOTS, p=[0.45, 0.1, 0.05, 0.05, 0.25, 0.1])
@@ -80,11 +80,12 @@ def _generated(n: int, seed: int) -> list[pm.Decision]:
     return out
 
 
-def test_proto_models_and_plans_equal_the_modelling_layer(models):
+@pytest.mark.parametrize("allocation", ["items", "classes"])
+def test_proto_models_and_plans_equal_the_modelling_layer(models, allocation):
     from benchmarks import common
 
     ds = list(common.load_decisions(SAMPLE).decisions) + _generated(60, seed=3)
-    planners = _planners()
+    planners = _planners(allocation=allocation)
     for d in ds:
         a, b = planners["reference"].plan(d), planners["proto"].plan(d)
         assert _same_plan(a, b), d
