@@ -450,19 +450,25 @@ def _allocate(
     for f in clauses:
         m.add_bool_or([q[i] if f[i] == Q_ROBOT else q[i].Not() for i in idx])
     human_time = sum(int(inst.dh[i]) * q[i] for i in idx)
-    weight = int(inst.dh[idx].sum()) + 1  # keeps z primary over the human-time tie-break
-    w, sgn = allocation_tiebreak(inst.rules, len(idx))
-    if sgn:
-        m.minimize(w * (weight * z + human_time) + sgn * sum(q[i] for i in u))
-    else:
-        m.minimize(weight * z + human_time)
-    solver = _solver(params)
-    res = _run(solver, m, params)
+    solver, res = _minimise_allocation(m, inst, idx, z, human_time, [q[i] for i in u], params)
     if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return None, solver.status_name(res).lower()
     for i in idx:
         q_out[i] = int(solver.boolean_value(q[i]))
     return q_out, STATUS_OPTIMAL if res == cp_model.OPTIMAL else STATUS_FEASIBLE
+
+
+def _minimise_allocation(m, inst: Instance, idx, z, human_time, startable, params: SolveParams):
+    """Set the allocation objective (z first, then human time, then ``startable_ties`` on the human's
+    spots in U) and solve: (solver, status)."""
+    weight = int(inst.dh[idx].sum()) + 1  # keeps z primary over the human-time tie-break
+    w, sgn = allocation_tiebreak(inst.rules, len(idx))
+    if sgn:
+        m.minimize(w * (weight * z + human_time) + sgn * sum(startable))
+    else:
+        m.minimize(weight * z + human_time)
+    solver = _solver(params)
+    return solver, _run(solver, m, params)
 
 
 def allocation_classes(inst: Instance, idx: Sequence[int], ch: np.ndarray, cr: np.ndarray) -> list[list[int]]:
@@ -510,15 +516,8 @@ def _allocate_classes(inst: Instance, idx, ch, cr, load: int, params: SolveParam
     keep = inst.rules.keep_startable == "always" or not inst.corr.any()
     if u and keep:
         m.add(sum(x for _, x in u) <= sum(len(g) for g, _ in u) - 1)
-    weight = int(inst.dh[idx].sum()) + 1
     human_time = sum(int(inst.dh[g[0]]) * x for g, x in zip(groups, n))
-    w, sgn = allocation_tiebreak(inst.rules, len(idx))
-    if sgn:
-        m.minimize(w * (weight * z + human_time) + sgn * sum(x for _, x in u))
-    else:
-        m.minimize(weight * z + human_time)
-    solver = _solver(params)
-    res = _run(solver, m, params)
+    solver, res = _minimise_allocation(m, inst, idx, z, human_time, [x for _, x in u], params)
     if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return None, solver.status_name(res).lower()
     q = q_from_counts(groups, [solver.value(x) for x in n])

@@ -205,23 +205,6 @@ def test_class_allocation_groups_only_spots_the_model_cannot_tell_apart(scen):
     assert np.array_equal(P.q_from_counts([[1, 2, 3], [9]], [2, 1])[[1, 2, 3, 9]], [1, 1, 0, 1])
 
 
-def test_class_allocation_leaves_no_good_retries_to_the_item_model(scen, monkeypatch):
-    real = P._schedule
-    seen = []
-
-    def first_fails(inst, q, params):
-        seen.append(np.array(q))
-        return None if len(seen) == 1 else real(inst, q, params)
-
-    _inject_schedule(monkeypatch, first_fails)
-    d = random_decision(np.random.default_rng(21), scen, n_left=12)
-    for build in P.BUILDS:
-        seen.clear()
-        plan = P.Planner(SolverConfig(cache=False, allocation="classes", build=build)).plan(d)
-        assert plan.retries == 1 and len(seen) == 2 and not np.array_equal(seen[0], seen[1])
-        check_plan(d, plan)
-
-
 @pytest.mark.parametrize("allocation", P.ALLOCATIONS)
 def test_startable_ties_decide_who_gets_the_spots_the_robot_could_start_now(scen, allocation):
     """The last two spots of two chains, equal in every cost: the optimum gives the human two of the
@@ -566,7 +549,10 @@ def _inject_schedule(monkeypatch, fn):
     monkeypatch.setattr(proto, "schedule", fn)
 
 
-def test_no_good_retry_after_injected_infeasibility(scen, monkeypatch):
+@pytest.mark.parametrize("allocation", P.ALLOCATIONS)
+@pytest.mark.parametrize("build", P.BUILDS)
+def test_no_good_retry_after_injected_infeasibility(scen, monkeypatch, build, allocation):
+    """A retry names single spots: with solver.allocation=classes too it goes to the item model."""
     real = P._schedule
     seen = []
 
@@ -576,7 +562,7 @@ def test_no_good_retry_after_injected_infeasibility(scen, monkeypatch):
 
     _inject_schedule(monkeypatch, first_fails)
     d = random_decision(np.random.default_rng(21), scen, n_left=12)
-    plan = P.Planner(SolverConfig(cache=False)).plan(d)
+    plan = P.Planner(SolverConfig(cache=False, build=build, allocation=allocation)).plan(d)
     assert plan.retries == 1 and len(seen) == 2
     assert not np.array_equal(seen[0], seen[1])
     assert plan.status in (P.STATUS_OPTIMAL, P.STATUS_FEASIBLE)
