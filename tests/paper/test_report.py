@@ -240,8 +240,8 @@ def test_findings_and_tables_name_the_world_and_options(tmp_path, world):
     rng = np.random.default_rng(0)
     cfg = {"scenario": {"name": world, "robot_time_ratio": None},
            "human": {"policy": "sim2022" if world == "sim2022" else "spec", "cascade": False},
-           "planner": {"robot_switch": "tr_pf"}, "estimator": {"error_observed_at": "selection"},
-           "dynamics": {"name": "event"}}
+           "planner": {"robot_switch": "tr_pf", "startable_ties": "robot"}, "solver": {"allocation": "classes"},
+           "estimator": {"error_observed_at": "selection"}, "dynamics": {"name": "event"}}
     for p in ("adaptive", "nonadaptive_e0"):
         fake_cell(tmp_path, f"pf0.3_pe0.1_{p}", p, 0.3, 0.1, rng, config=cfg)
     report.build(tmp_path, figures=False)
@@ -249,6 +249,7 @@ def test_findings_and_tables_name_the_world_and_options(tmp_path, world):
     block = f.split("**World and options**")[1].split("\n\n", 2)[1]
     assert f"`{world}`" in block
     assert "`human.cascade=false`" in block and "`planner.robot_switch=tr_pf`" in block
+    assert "`planner.startable_ties=robot`" in block and "`solver.allocation=classes`" in block
     assert "`estimator.error_observed_at=selection`" in block and "`dynamics.name=event`" in block
     assert "`human.take_back`" in block  # not in these manifests: said so
     assert "null (the world's own robot times)" in block
