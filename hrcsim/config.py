@@ -403,6 +403,7 @@ ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference")
 FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 STARTABLE_TIES = ("solver", "robot", "human")
+ALLOCATIONS = ("items", "classes")
 KINEMATICS = ("room", "nominal")
 
 # Sizes: each bound says what grows with the key, so a typo fails here rather than in an allocation.
@@ -667,7 +668,7 @@ class SolverConfig:
                        "how the CP-SAT models are written: proto = straight into the CpModelProto (fast); "
                        "reference = through cp_model's modelling layer; the same models either way")
     schedule_memo: bool = param(True, BOOL, "reuse a schedule across decisions that differ only in beliefs (exact)")
-    allocation: str = param("items", OneOf(("items", "classes")),
+    allocation: str = param("items", OneOf(ALLOCATIONS),
                             "the allocation model: items = one boolean per remaining subtask; classes = one count "
                             "per class of subtasks alike in costs, time and who may do them (the same optimum, "
                             "faster; needs planner.startable_ties robot or human)")

@@ -184,7 +184,8 @@ def _classes_need_a_tie_rule(c):
     if c.solver.allocation == "classes" and c.planner.startable_ties == "solver":
         yield ("solver.allocation='classes': allowed with planner.startable_ties='solver': no; set "
                "planner.startable_ties to robot or human (the class model has no search order among tied "
-               "spots to leave the choice to, and its own choice moves the tables: docs/model.md, \"Interchangeable subtasks\")")
+               "spots to leave the choice to, and its own choice moves the tables: docs/model.md, "
+               "\"Interchangeable subtasks\")")
 
 
 @rule("dynamics.kinematics", "dynamics.name")

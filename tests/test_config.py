@@ -82,6 +82,7 @@ def test_model_names_spelt_out_in_the_schema_match_the_model():
     assert config.KEEP_STARTABLE == planner.KEEP_STARTABLE and config.ROBOT_SWITCH == planner.ROBOT_SWITCH
     assert config.ASSIGN_WHEN == planner.ASSIGN_WHEN and config.FIXED_ALLOCATION == planner.FIXED_ALLOCATION
     assert config.FIRST_ACTION == planner.FIRST_ACTION and config.STARTABLE_TIES == planner.STARTABLE_TIES
+    assert config.ALLOCATIONS == planner.ALLOCATIONS
     assert config.KINEMATICS == kinematics.MODES
     assert set(config.PLANNERS) == set(configs.group_options()["planner"])
 

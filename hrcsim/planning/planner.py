@@ -443,9 +443,7 @@ def _allocate(
     m.add(z >= sum(int(ch[i]) * q[i] for i in idx))
     m.add(z >= sum(int(cr[i]) * (1 - q[i]) for i in idx) + load)
     u = [i for i in idx if inst.startable[i]]
-    # The robot keeps one startable subtask, unless (default) a wrong block awaits its correction.
-    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
-    if u and keep:
+    if u and keeps_startable(inst):
         m.add(sum(q[i] for i in u) <= len(u) - 1)
     for f in clauses:
         m.add_bool_or([q[i] if f[i] == Q_ROBOT else q[i].Not() for i in idx])
@@ -456,6 +454,12 @@ def _allocate(
     for i in idx:
         q_out[i] = int(solver.boolean_value(q[i]))
     return q_out, STATUS_OPTIMAL if res == cp_model.OPTIMAL else STATUS_FEASIBLE
+
+
+def keeps_startable(inst: Instance) -> bool:
+    """Whether "the robot keeps one startable subtask" applies: unless (default) a wrong block awaits
+    its correction."""
+    return inst.rules.keep_startable == "always" or not inst.corr.any()
 
 
 def _minimise_allocation(m, inst: Instance, idx, z, human_time, startable, params: SolveParams):
@@ -513,8 +517,7 @@ def _allocate_classes(inst: Instance, idx, ch, cr, load: int, params: SolveParam
     m.add(z >= sum(int(ch[g[0]]) * x for g, x in zip(groups, n)))
     m.add(z >= sum(int(cr[g[0]]) * (len(g) - x) for g, x in zip(groups, n)) + load)
     u = [(g, x) for g, x in zip(groups, n) if inst.startable[g[0]]]
-    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
-    if u and keep:
+    if u and keeps_startable(inst):
         m.add(sum(x for _, x in u) <= sum(len(g) for g, _ in u) - 1)
     human_time = sum(int(inst.dh[g[0]]) * x for g, x in zip(groups, n))
     solver, res = _minimise_allocation(m, inst, idx, z, human_time, [x for _, x in u], params)

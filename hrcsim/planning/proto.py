@@ -222,8 +222,7 @@ def allocation_proto(inst: pm.Instance, scale: int, idx: list, clauses: list):
     t[z] = 1
     _add_linear(cons, t, sum(cr[i] for i in idx) + load, INT_MAX)
     u = [i for i in idx if startable[i]]
-    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
-    if u and keep:
+    if u and pm.keeps_startable(inst):
         cons.append(_linear({qv[i]: 1 for i in u}, INT_MIN, len(u) - 1))
     for f in clauses:
         cons.add().bool_or.literals.extend([qv[i] if f[i] == pm.Q_ROBOT else -qv[i] - 1 for i in idx])
@@ -254,8 +253,7 @@ def allocation_classes_proto(inst: pm.Instance, scale: int, idx: list):
     t[z] = 1
     _add_linear(cons, t, sum(cr[g[0]] * len(g) for g in groups) + load, INT_MAX)
     u = [k for k, g in enumerate(groups) if inst.startable[g[0]]]
-    keep = inst.rules.keep_startable == "always" or not inst.corr.any()
-    if u and keep:
+    if u and pm.keeps_startable(inst):
         cons.append(_linear({k: 1 for k in u}, INT_MIN, sum(len(groups[k]) for k in u) - 1))
     weight = sum(dh[i] for i in idx) + 1
     w, sgn = pm.allocation_tiebreak(inst.rules, len(idx))

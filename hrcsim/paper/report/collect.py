@@ -33,7 +33,8 @@ WORLD_KEYS = ("scenario.name", "scenario.robot_time_ratio")
 OPTION_KEYS = ("human.policy", "scenario.release_on_selection", "human.cascade", "human.take_back",
                "scenario.sim2022.timing", "robot.plan_time_s",
                "planner.keep_startable", "planner.preassign", "planner.robot_switch", "planner.assign_when",
-               "planner.startable_ties", "solver.allocation", "estimator.wrong_assign_class", "estimator.normalise_transition", "estimator.error_observed_at",
+               "planner.startable_ties", "solver.allocation",
+               "estimator.wrong_assign_class", "estimator.normalise_transition", "estimator.error_observed_at",
                "dynamics.name")
 WORLD_DEFAULTS = {"scenario.name": "kitting", "scenario.robot_time_ratio": None}  # manifests from before the keys
 WORLD_TEXT = {
