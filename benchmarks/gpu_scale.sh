@@ -2,7 +2,7 @@
 # Issue 16, target 2: one cell of 100,000 and one of 1,000,000 humans with dynamics=mjx, streamed to
 # Parquet, on one GPU host: the command, wall time, the time split (stepping / planning / transfer /
 # compile / rest), peak RSS, and an RSS trace over the run (memory flat in N), into $OUT.
-# Run from the repository root; wheels for what the image lacks are in .whl/ (as benchmarks/gpu_paper.sh).
+# Run from the repository root; what the image lacks is in .whl/ (benchmarks/gpu_pack.sh).
 #   bash benchmarks/gpu_scale.sh                         # SIZES="100000 1000000"
 #   SIZES=2000 PY=.venv/bin/python bash benchmarks/gpu_scale.sh   # a small try (any machine, CPU too)
 # Env: SIZES (humans per cell), BATCH (batch_size, default 16384), PROCS (solver.processes, default
@@ -10,17 +10,10 @@
 # PY (python, default python3), OUT (default /tmp/out), WORK (cell folders, default /tmp/scale).
 set -u
 PY=${PY:-python3}
-if compgen -G ".whl/*.whl" > /dev/null; then
-  $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site .whl/*.whl || exit 1
-fi
-export PYTHONPATH=/tmp/site:$PWD${PYTHONPATH:+:$PYTHONPATH} PYTHONUNBUFFERED=1 HRCSIM_JAX_CACHE=${HRCSIM_JAX_CACHE:-/tmp/jaxcache}
-OUT=${OUT:-/tmp/out}; WORK=${WORK:-/tmp/scale}
-mkdir -p "$OUT" "$WORK"
+source benchmarks/gpu_env.sh  # the carried packages (if any); $OUT/device.txt
+WORK=${WORK:-/tmp/scale}
+mkdir -p "$WORK"
 P=${PROCS:-$(nproc)}
-{ nvidia-smi --query-gpu=name,memory.total --format=csv 2>/dev/null || echo "no nvidia-smi"; echo "cores $(nproc)"
-  $PY -c "import jax, ortools; print('jax', jax.__version__, jax.devices(), 'ortools', ortools.__version__)"
-  git rev-parse HEAD 2>/dev/null; } > "$OUT/device.txt" 2>&1
-cat "$OUT/device.txt"
 
 # rss_trace PID FILE: every 2 s, seconds since start and the summed RSS (kB) of PID and its children
 # (the planning workers), until PID ends.
