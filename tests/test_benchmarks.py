@@ -227,3 +227,27 @@ def test_xcheck_reads_sweep_folders_and_counts_equal_cells_as_agreeing(tmp_path)
     assert xcheck.main([str(tmp_path / "a"), str(tmp_path / "b"), "--metrics", "m", "--out", str(tmp_path / "x.json")]) == 0
     doc = json.loads((tmp_path / "x.json").read_text())
     assert doc["cells_by"] == ["cell"] and doc["metrics"]["m"]["z_below_1.96"] == 4  # identical: z = 0, not NaN
+
+
+def test_gpu_env_skips_a_pack_of_another_python_and_records_the_versions(tmp_path):
+    """benchmarks/gpu_env.sh unpacks .whl/site.tar.xz (CPython 3.12 builds) only for a 3.12 python:
+    on this python (the CI's 3.11) a pack in the tree must be left alone, and device.txt still
+    names the versions that the GPU scripts' runs used."""
+    if sys.version_info[:2] == (3, 12):
+        pytest.skip("the pack's own python: gpu_env.sh would unpack it")
+    tree = tmp_path / "tree"
+    (tree / "benchmarks").mkdir(parents=True)
+    (tree / "benchmarks" / "gpu_env.sh").write_text((REPO / "benchmarks" / "gpu_env.sh").read_text())
+    (tree / "hrcsim").symlink_to(REPO / "hrcsim")
+    (tree / ".whl").mkdir()
+    (tree / ".whl" / "site.tar.xz").write_bytes(b"not an archive")  # unpacking it would fail
+    site = tmp_path / "site_marker"
+    out = tmp_path / "out"
+    script = f'source benchmarks/gpu_env.sh && echo "PYTHONPATH=$PYTHONPATH" > {site}'
+    env = {**os.environ, "PY": sys.executable, "OUT": str(out), "SITE": str(tmp_path / "pack")}
+    r = subprocess.run(["bash", "-c", script], cwd=tree, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    device = (out / "device.txt").read_text()
+    assert "cores" in device and "jax " in device and "ortools " in device, device
+    assert str(tree) in site.read_text()  # the tree itself is on the path for python -m hrcsim.cli
+    assert not (tmp_path / "pack" / ".unpacked").exists()
