@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -36,6 +37,7 @@ TABLES = ("episodes.parquet", "trajectories.parquet", "actions.parquet")
 CELLS = [f"pf0.6_pe{pe}_adaptive_n_humans{n}" for pe in ("0.1", "0.8") for n in (16, 4)]
 START_S = 300  # the first manifest, at the latest
 LOCK_FREE_S = 120  # a killed driver's cells are stopped by then
+RAY_TOKEN = secrets.token_hex(32)  # the test cluster's authentication token
 
 
 def _env() -> dict:
@@ -44,6 +46,10 @@ def _env() -> dict:
     # Ray's single-machine mode: every Ray process (head, workers, the driver) stays on 127.0.0.1
     # instead of replacing it with the machine's outward address.
     env["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    # Ray's token authentication (on by default in the pinned Ray): the head and every driver share this
+    # run's token (without one `ray start` refuses to start and `ray.init` to connect).
+    env["RAY_AUTH_MODE"] = "token"
+    env["RAY_AUTH_TOKEN"] = RAY_TOKEN
     return env
 
 
