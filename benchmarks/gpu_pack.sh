@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Pack what a GPU host's image lacks into .whl/site.tar.xz (+ .whl/antlr.tgz), within the device
 # tool's 64 MiB carry: the lock's cp312 x86-64 wheels, unpacked, stripped of what hrcsim never loads
-# (tests, headers, MuJoCo's studio and MJX's test models, Arrow Flight/S3, PyOpenGL), and xz-packed
-# (the wheels themselves are 80+ MiB; the pack is about 53 MiB). statsmodels is left out: only
+# (tests, headers, MuJoCo's studio and MJX's test models, Arrow Flight/S3; PyOpenGL and imageio are
+# not packed: rendering only), and xz-packed
+# (128 MiB of wheels; the pack is about 52 MiB). statsmodels is left out: only
 # `hrcsim report` needs it, so reports are built here from the Parquet that comes back.
 # Run here, from the repository root, after `make setup` (antlr4 4.9.3 is an sdist: copied from .venv).
 #   bash benchmarks/gpu_pack.sh        # then run(..., carry=[".whl"]) with: source benchmarks/gpu_env.sh
