@@ -181,7 +181,7 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
         f"{obj.robot.durations}, seed={obj.seed}"
     )
     with progress.Episodes(quiet=obj.quiet) as bar:
-        episodes, traj, cmp = compare.run(obj, obj.planner, progress=bar)
+        episodes, traj, actions, cmp = compare.run(obj, obj.planner, progress=bar)
     table = compare.markdown(cmp)
     print(table)
     failed = compare.failures(cmp)
@@ -195,6 +195,7 @@ def _run_study_population(obj, cfg_dict, out: Path, t0: float) -> None:
     paths = [
         results.write_parquet(episodes, out / "episodes.parquet"),
         results.write_parquet(traj, out / "trajectories.parquet"),
+        results.write_parquet(actions, out / "actions.parquet"),
         results.write_parquet(cmp, out / "study_comparison.parquet"),
     ]
     (out / "study_comparison.md").write_text(

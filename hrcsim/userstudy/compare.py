@@ -88,7 +88,7 @@ def episode_oep(episodes: pd.DataFrame, traj: pd.DataFrame, prior_p_f: float) ->
 
 
 def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None, frames=None, rates=None):
-    """Simulate every pattern of ``population.patterns``; (episodes, trajectories, comparison).
+    """Simulate every pattern of ``population.patterns``; (episodes, trajectories, actions, comparison).
 
     ``fit_ids`` / ``check_ids``: participant ids the humans are fitted on and
     the real sessions compared with (default: every dev session, both); a
@@ -100,7 +100,7 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None, frames=No
     pop = cfg.population
     fit = study_population.fit_population(frames, ids=fit_ids, assign_shift=float(pop.assign_logit_shift),
                                           follow_shift=float(pop.follow_logit_shift))
-    eps, trs = [], []
+    eps, trs, acts = [], [], []
     offset = 0
     for pattern in cfg.population.patterns:
         pcfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, pattern=pattern))
@@ -112,17 +112,21 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None, frames=No
         e["row"] = np.arange(len(e)) + offset
         t = r.trajectories.copy()
         t["row"] = t["row"] + offset
+        a = r.actions.copy()
+        a["row"] = a["row"] + offset
         offset += len(e)
         eps.append(e)
         trs.append(t)
+        acts.append(a)
     episodes = pd.concat(eps, ignore_index=True)
     traj = pd.concat(trs, ignore_index=True)
+    actions = pd.concat(acts, ignore_index=True)
     episodes["oep"] = episode_oep(episodes, traj, float(cfg.estimator.prior_f))
     if rates is None:
         rates = study_population.session_rates(frames)
     if check_ids is not None:
         rates = rates[rates["id"].isin(set(check_ids))]
-    return episodes, traj, compare(episodes, rates)
+    return episodes, traj, actions, compare(episodes, rates)
 
 
 SHIFT_GRID = (0.0, 0.5, 1.0, 1.5)  # assign_logit_shift values tried by ``calibrate_shift``
@@ -146,7 +150,7 @@ def calibrate_shift(cfg, planner_cfg, fit_ids=None, shifts=SHIFT_GRID, frames=No
     scores = {}
     for shift in shifts:
         c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=float(shift)))
-        _, _, cmp = run(c, planner_cfg, fit_ids=fit_ids, check_ids=fit_ids, frames=frames, rates=rates)
+        *_, cmp = run(c, planner_cfg, fit_ids=fit_ids, check_ids=fit_ids, frames=frames, rates=rates)
         scores[float(shift)] = calibration_score(cmp)
     best = max(scores, key=lambda k: scores[k])
     return best, scores
@@ -173,7 +177,7 @@ def held_out(cfg, planner_cfg, k: int, shifts=SHIFT_GRID, progress=None) -> tupl
         train, test = ids[folds != f], ids[folds == f]
         shift, _ = calibrate_shift(cfg, planner_cfg, fit_ids=train, shifts=shifts, frames=frames, rates=rates)
         c = dataclasses.replace(cfg, population=dataclasses.replace(cfg.population, assign_logit_shift=shift))
-        ep, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test, frames=frames,
+        ep, _, _, cmp = run(c, planner_cfg, progress=progress, fit_ids=train, check_ids=test, frames=frames,
                          rates=rates)
         eps.append(ep.assign(fold=f))
         as_model = rates[rates["id"].isin(set(train))].rename(columns={v: m for m, v in COMPARED.items()})

@@ -36,6 +36,10 @@ def test_run_population_study_writes_the_comparison(tmp_path):
     assert len(ep) == 12 and set(ep.pattern) == {"B", "C", "D"}
     assert ep.speed.nunique() > 1 and ep.p_assign.notna().all()
     assert (ep.status == "done").all()
+    # Every episode's action log, its rows numbered as the episodes are across the three patterns.
+    act = pd.read_parquet(out / "actions.parquet")
+    assert set(act.row) == set(ep.row) == set(range(12))
+    assert (act.groupby("row").size() == ep.set_index("row").n_actions_logged).all()
     md = (out / "study_comparison.md").read_text()
     assert "simulated mean" in md and "real 95% CI" in md and "KS p" in md
     assert ("failing:" in p.stdout) == (not cmp.passes.all())
