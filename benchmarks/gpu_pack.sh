@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Pack what a GPU host's image lacks into .whl/site.tar.xz (+ .whl/antlr.tgz), within the device
+# Pack what a GPU host's image lacks into .whl/site.tar.xz, within the device
 # tool's 64 MiB carry: the lock's cp312 x86-64 wheels, unpacked, stripped of what hrcsim never loads
 # (tests, headers, MuJoCo's studio and MJX's test models, Arrow Flight/S3; PyOpenGL and imageio are
 # not packed: rendering only), and xz-packed
@@ -29,8 +29,9 @@ for w in "$W"/wheels/*.whl; do (cd "$S" && unzip -q -o "$w"); done
     pyarrow/libarrow_python.so pyarrow/libarrow_python.so.*.*
   find . -name tests -type d -prune -exec rm -rf {} +
   find . \( -name '*.pyx' -o -name '*.pxd' -o -name '*.h' -o -name '*.cc' \) -delete )
-tar -cf - -C "$W" site | xz -9 -T2 > .whl/site.tar.xz
 SP=$(.venv/bin/python -c "import antlr4, os; print(os.path.dirname(os.path.dirname(antlr4.__file__)))")
-tar czf .whl/antlr.tgz --exclude=__pycache__ -C "$SP" antlr4 antlr4_python3_runtime-4.9.3.dist-info
-rm -rf "$W"
+cp -r "$SP/antlr4" "$SP/antlr4_python3_runtime-4.9.3.dist-info" "$S"
+find "$S" -name __pycache__ -type d -prune -exec rm -rf {} +
+tar -cf - -C "$S" . | xz -9 -T2 > .whl/site.tar.xz  # the packages at the archive's top: unpacked into SITE
+rm -rf "$W" .whl/antlr.tgz
 ls -la .whl

@@ -110,14 +110,10 @@ def run(cfg, planner_cfg, progress=None, fit_ids=None, check_ids=None, frames=No
         r = simulate.simulate(pcfg, cells, progress=progress, table=table)
         e = r.episodes.copy()
         e["row"] = np.arange(len(e)) + offset
-        t = r.trajectories.copy()
-        t["row"] = t["row"] + offset
-        a = r.actions.copy()
-        a["row"] = a["row"] + offset
+        trs.append(r.trajectories.assign(row=r.trajectories["row"] + offset))
+        acts.append(r.actions.assign(row=r.actions["row"] + offset))
         offset += len(e)
         eps.append(e)
-        trs.append(t)
-        acts.append(a)
     episodes = pd.concat(eps, ignore_index=True)
     traj = pd.concat(trs, ignore_index=True)
     actions = pd.concat(acts, ignore_index=True)
