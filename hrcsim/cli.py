@@ -23,9 +23,13 @@ from __future__ import annotations
 
 import sys
 
-from hrcsim import config
+from hrcsim import config, trust
 from hrcsim.errors import UserError
-from hrcsim.paper import sweep as _sweep_cells  # noqa: F401  registers the cell-name resolver that sweep jobs use
+from hrcsim.paper.sweep import register_resolver
+
+# A launcher's worker process imports this module to run a cell's task, and names the cell's
+# folder (hydra.sweep.subdir) with this resolver before the task starts.
+register_resolver()
 
 USAGE = __doc__.split("\n\n")[1]
 EXIT_USER_ERROR = 2  # a user's mistake: any config error (Hydra's included), a bad path, a degraded run
@@ -35,11 +39,13 @@ EXIT_INCOMPLETE = EXIT_INTERNAL  # a sweep that ended with cells missing (a cell
 # A Ctrl-C dropped in a finalizer is raised again this long after (the callback has returned by then).
 REDELIVER_AFTER_S = 0.05
 
-SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [hydra overrides]
+SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [--trust] [hydra overrides]
 
   FILE        a sweep file, e.g. sweeps/paper_tables.yaml
   out=DIR     the sweep folder (default results/sweeps/<file>_n<N>); re-run to resume
   --dry-run   list the cells, which are done, and the Hydra multiruns; run nothing
+  --trust     let the file and the command line set Hydra callbacks, launchers' code,
+              search paths, output folders and interpolations (refused otherwise)
   overrides   key=value for every cell (key=a,b sweeps); hydra/launcher=local for
               local joblib processes (hydra.launcher.n_jobs=K)
 """
@@ -138,6 +144,8 @@ def cmd_offline(args: list[str]) -> int:
     if any(a in HELP for a in args):
         print(OFFLINE_USAGE)
         return 0
+    if not TRUSTED["on"]:
+        _guarded(trust.refuse_untrusted, args, "hrcsim offline: the command line")
     _quiet_libraries()
     from hrcsim.app import offline
 
@@ -181,9 +189,12 @@ def cmd_sweep(args: list[str]) -> int:
             _fail("sweep: the cell folders are named by hrcsim sweep; hydra.sweep.subdir cannot be set")
         else:
             overrides.append(o)
+    if not TRUSTED["on"]:
+        _guarded(trust.refuse_untrusted, overrides, "hrcsim sweep: the command line")
     from hrcsim.app import sweep
 
-    status = _guarded(sweep.run_sweep, file, overrides, out, dry, task_run, ["hrcsim", "sweep", file, *rest])
+    status = _guarded(sweep.run_sweep, file, overrides, out, dry, task_run, ["hrcsim", "sweep", file, *rest],
+                      TRUSTED["on"])
     return 0 if status in ("finished", "dry-run") else EXIT_INCOMPLETE
 
 
@@ -295,6 +306,8 @@ def _main(argv: list[str] | None = None) -> int:
         return 0
     sub, rest = argv[0], argv[1:]
     rest = _force(sub, rest)
+    TRUSTED["on"] = trust.TRUST_FLAG in rest
+    rest = [a for a in rest if a != trust.TRUST_FLAG]
     config.register()
     if sub in COMMANDS:
         return COMMANDS[sub](rest)
@@ -303,9 +316,10 @@ def _main(argv: list[str] | None = None) -> int:
     return hydra_command(sub, rest)
 
 
-# Hydra's options after which hrcsim checks nothing itself: Hydra's own help and tools, or
-# another config folder than the one hrcsim checks against.
-HYDRA_OWN = ("hydra_help", "shell_completion", "experimental_rerun", "config_path", "config_name", "config_dir")
+# Hydra's options after which hrcsim checks nothing itself: Hydra's own help and tools (the options
+# that read configs from elsewhere are refused first: ``hrcsim.trust``).
+HYDRA_OWN = ("hydra_help", "shell_completion")
+TRUSTED = {"on": False}  # --trust given: overrides may run code or write outside out= (hrcsim.trust)
 
 
 def hydra_command(sub: str, rest: list[str]) -> int:
@@ -320,10 +334,13 @@ def hydra_command(sub: str, rest: list[str]) -> int:
 
     parser = get_args_parser()
     parser.prog = f"hrcsim {sub}"
+    _guarded(trust.refuse_options, rest, sub)
     args = parser.parse_intermixed_args(rest)  # a malformed option: argparse's message, exit 2
     if args.help:
         print(configs.help_text(sub))
         return 0
+    if not TRUSTED["on"]:
+        _guarded(trust.refuse_untrusted, args.overrides, f"hrcsim {sub}: the command line")
     if not any(getattr(args, k) for k in HYDRA_OWN) and "--version" not in rest:
         _guarded(configs.precheck, args.overrides, args.multirun)
     options = [a for a in rest if a not in args.overrides]

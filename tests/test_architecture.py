@@ -17,6 +17,7 @@ PKG = Path(__file__).resolve().parents[1] / "hrcsim"
 # Wing -> the hrcsim wings it may import (besides itself). Top-level modules are wings of one file.
 ALLOWED = {
     "errors": set(),
+    "trust": {"errors"},
     "model": {"errors"},
     "config": {"errors"},
     "dynamics": {"model", "errors", "config"},
@@ -25,12 +26,12 @@ ALLOWED = {
     "tables": {"errors", "stats"},
     "validate": {"model", "dynamics", "planning", "config", "errors"},
     "run": {"model", "dynamics", "planning", "config", "validate", "stats", "errors"},
-    "paper": {"model", "run", "config", "validate", "stats", "tables", "errors"},
+    "paper": {"model", "run", "config", "validate", "stats", "tables", "errors", "trust"},
     "userstudy": {"model", "run", "config", "validate", "stats", "tables", "errors"},
     "pictures": {"model", "dynamics", "run", "config", "errors"},
     "app": {"model", "dynamics", "planning", "run", "paper", "userstudy", "pictures", "config", "validate",
-            "stats", "tables", "errors"},
-    "cli": {"app", "config", "errors", "paper"},
+            "stats", "tables", "errors", "trust"},
+    "cli": {"app", "config", "errors", "paper", "trust"},
 }
 LOWER = ("model", "dynamics", "planning")
 HIGHER = ("run", "paper", "userstudy", "app", "cli")

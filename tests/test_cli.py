@@ -146,7 +146,7 @@ def test_issue14_refused_at_once_with_exit_2(args, words, tmp_path):
 
 def test_multirun_runs_every_checked_cell(tmp_path):
     p = hrcsim("run", "-m", "human.p_error=0.1,0.4", "n_humans=1", "dynamics=event", "solver.processes=1",
-               "quiet=true", f"out={tmp_path / 'mr'}", f"hydra.sweep.dir={tmp_path / 'mr'}", cwd=tmp_path)
+               "quiet=true", f"out={tmp_path / 'mr'}", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert len(list((tmp_path / "mr").glob("*/episodes.parquet"))) == 2
 

@@ -127,7 +127,7 @@ def _launch(overrides: list[str], task) -> None:
 
 
 def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool = False, task=task_cell,
-              command: list[str] | None = None) -> str:
+              command: list[str] | None = None, trusted: bool = False) -> str:
     """Run (or with ``dry``, list) the cells of the sweep file ``file``; the sweep's status.
 
     ``task`` is the Hydra task each cell runs (a module-level function: the launcher may
@@ -135,7 +135,7 @@ def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool
     folder is checked and locked first, and a cell folder holding another config's results is
     refused unless ``overwrite=true`` (``hrcsim.app.output``).
     """
-    spec = load_spec(file)
+    spec = load_spec(file, trusted)
     grids, cells, varying = plan(spec, overrides)
     ns = sorted({c.n_humans for c in cells})
     root = Path(out) if out else Path("results") / "sweeps" / (f"{spec.name}_n{ns[0]}" if len(ns) == 1 else spec.name)

@@ -192,8 +192,25 @@ def _mapping(where: str, v) -> dict:
     return v
 
 
-def load_spec(path) -> Spec:
+# Keys that belong to the command line, never to a shared file: where the sweep writes, and
+# whether it may replace another config's results.
+COMMAND_LINE_KEYS = ("out", "overwrite", "hydra.sweep.dir")
+
+
+def _keys_of(overrides: list[str]) -> set[str]:
+    return set(override_values(overrides))
+
+
+def load_spec(path, trusted: bool = False) -> Spec:
+    """The sweep file at ``path``, checked: its keys, its values' form, and what it may do.
+
+    Without ``trusted`` an override that would run code or write outside ``out=`` is refused
+    (``hrcsim.trust``); ``out``/``overwrite`` are refused in any file (they are the command line's),
+    and so is a key swept both under ``params`` and in a grid (one of the two would be lost).
+    """
     import yaml
+
+    from hrcsim import trust
 
     path = Path(path)
     if not path.is_file():
@@ -225,7 +242,18 @@ def load_spec(path) -> Spec:
         grids = []
         for i, g in enumerate(grids_raw):
             g = _mapping(f"{path}: grids[{i}]", g)
+            both = sorted(set(g) & _keys_of(params))
+            if both:
+                raise SweepError(f"{path}: grids[{i}] and params both set {', '.join(both)}; the grid's values "
+                                 "would be lost: give each key in one place")
             grids.append([_sweep_override(k, v) for k, v in g.items()] + params)
+    every = fixed + [o for g in grids for o in g]
+    own = sorted(_keys_of(every) & set(COMMAND_LINE_KEYS))
+    if own:
+        raise SweepError(f"{path}: {', '.join(own)} cannot be set in a sweep file: where a sweep writes and "
+                         "whether it replaces results are the command line's (out=DIR, --force)")
+    if not trusted:
+        trust.refuse_untrusted(every, f"sweep file {path}")
     return Spec(path=path, description=str(raw.get("description") or "").strip(), fixed=fixed, grids=grids)
 
 

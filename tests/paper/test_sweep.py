@@ -226,13 +226,13 @@ def test_run_multirun_cells_have_manifests_and_are_reported(tmp_path):
     from hrcsim.paper import report
 
     out = tmp_path / "mr"
-    p = hrcsim("run", "-m", "human.p_error=0.1,0.8", "n_humans=4", f"hydra.sweep.dir={out}", "quiet=true")
+    p = hrcsim("run", "-m", "human.p_error=0.1,0.8", "n_humans=4", "--trust", f"hydra.sweep.dir={out}", "quiet=true")  # Hydra's own folder option
     assert p.returncode == 0, p.stdout + p.stderr
     assert sorted(d.name for d in cell_dirs(out)) == ["0", "1"]  # Hydra's numbered folders
     m = json.loads((out / "1" / "manifest.json").read_text())
     assert "human.p_error=0.8" in m["overrides"] and m["cell"]["p_error"] == 0.8
     # a second run skips both cells
-    p = hrcsim("run", "-m", "human.p_error=0.1,0.8", "n_humans=4", f"hydra.sweep.dir={out}", "quiet=true")
+    p = hrcsim("run", "-m", "human.p_error=0.1,0.8", "n_humans=4", "--trust", f"hydra.sweep.dir={out}", "quiet=true")  # Hydra's own folder option
     assert p.stdout.count("skipped") == 2, p.stdout
     r = report.build(out, figures=False)
     assert {c.human for c in r["collection"].cells} == {"pf0.6_pe0.1", "pf0.6_pe0.8"}
