@@ -57,6 +57,7 @@ OWN_FILES = (LOCK_NAME, HOLDER_NAME)
 # ``KEY=FOLDER``; each job refuses too, without writing.
 REFUSED_ENV = "HRCSIM_OUTPUT_REFUSED"
 RECORD_DROP = ("overwrite",)  # keys of a replay's arguments that do not change what it writes
+OWN_SECTIONS = {"render": ("render",), "study": ("study",)}  # what only that command reads: in its record's hash
 LIST_FILES = 6  # files named in a message before "and N more"
 LIST_KEYS = 4  # config differences named in a message
 
@@ -307,17 +308,17 @@ def config_diff(old: dict, new: dict, limit: int = LIST_KEYS) -> str:
 
 def config_hash(command: str, cfg_dict: dict) -> str:
     """The hash a command's output is recorded under: a cell's ``manifest.config_hash``; for
-    ``render`` the render settings count too (they are what it makes)."""
+    ``render`` and ``study`` their own sections count too (they say what it makes)."""
     if command == "replay":
         d = {k: v for k, v in cfg_dict.items() if k not in RECORD_DROP and k != "out"}
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()
-    return manifest.config_hash(cfg_dict, keep=("render",) if command == "render" else ())
+    return manifest.config_hash(cfg_dict, keep=OWN_SECTIONS.get(command, ()))
 
 
 def _compared(command: str, cfg_dict: dict) -> dict:
     if command == "replay":
         return {k: v for k, v in cfg_dict.items() if k not in RECORD_DROP and k != "out"}
-    return manifest.hashed_config(cfg_dict, keep=("render",) if command == "render" else ())
+    return manifest.hashed_config(cfg_dict, keep=OWN_SECTIONS.get(command, ()))
 
 
 def write_record(folder, command: str, cfg_dict: dict, files) -> Path:

@@ -74,9 +74,16 @@ def _run_study(obj, cfg_dict, out, claim) -> None:
     h.raise_if_degraded("study", out_dir(obj), with_manifest=False)
 
 
+# The keys of a planner variant (conf/planner/*.yaml) that a study cell takes from its variant; every
+# other planner key is the study's own (its scenario preset and planner.* overrides), as the batch ran it.
+VARIANT_KEYS = ("name", "adaptive", "fixed_p_f", "fixed_p_e")
+
+
 def cell_config(cfg_dict: dict, cell, planner_cfg) -> dict:
-    """The config of one cell of the study: the study's, with the cell's human levels and planner."""
-    planner = dataclasses.asdict(planner_cfg) if dataclasses.is_dataclass(planner_cfg) else dict(planner_cfg)
+    """The config one cell of the study ran with: the study's, with the cell's human levels and its
+    planner variant's keys (``VARIANT_KEYS``) over the study's planner section."""
+    variant = dataclasses.asdict(planner_cfg) if dataclasses.is_dataclass(planner_cfg) else dict(planner_cfg)
+    planner = {**cfg_dict["planner"], **{k: variant[k] for k in VARIANT_KEYS}}
     return {**cfg_dict, "human": {**cfg_dict["human"], "p_follow": cell.p_follow, "p_error": cell.p_error},
             "planner": planner}
 

@@ -36,9 +36,10 @@ from pathlib import Path
 FORMAT = "hrcsim-cell/1"
 NAME = "manifest.json"
 # Keys that do not change what a cell computes (episode i always uses stream
-# fold_in(seed, i); batches and worker processes do not change a result).
+# fold_in(seed, i); batches and worker processes do not change a result; ``render`` and ``study``
+# are read by those commands alone, which keep them in their own records' hashes).
 EXECUTION_KEYS = ("out", "quiet", "batch_size", "devices", "solver.processes", "solver.min_batch_for_pool",
-                  "solver.build", "solver.threads", "render", "overwrite")
+                  "solver.build", "solver.threads", "render", "study", "overwrite")
 # Part i of k of a cell's episodes (``config.shard_span``): a shard is a cell of its own config; its
 # manifest's ``shard`` entry says which episodes it holds; null (the whole cell) is left out of the hash.
 SHARD_KEY = "shard"

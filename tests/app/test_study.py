@@ -50,3 +50,20 @@ def test_study_writes_cell_folders_that_report_reads_and_that_equal_run(tmp_path
     assert p.returncode == 0, p.stdout + p.stderr
     assert "4 cells from" in p.stdout and "left out" not in p.stderr
     assert (out / "table3.md").exists() and (out / "figures" / "color_split.png").exists()
+
+
+def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
+    """A study cell's manifest holds the planner the batch ran (the scenario preset's and the
+    command line's planner keys), so hrcsim run of that cell with the same keys finds it done."""
+    out = tmp_path / "study"
+    keys = ["scenario=sim2022", "planner.cf_factor=20"]
+    p = hrcsim("study", "study.p_follow=[0.3]", "study.p_error=[0.8]", "study.planners=[adaptive,nonadaptive_e0]",
+               *keys, *FAST, f"out={out}")
+    assert p.returncode == 0, p.stdout + p.stderr
+    for name, adaptive in (("pf0.3_pe0.8_adaptive", True), ("pf0.3_pe0.8_nonadaptive_e0", False)):
+        planner = json.loads((out / name / "manifest.json").read_text())["config"]["planner"]
+        assert planner["cf_factor"] == 20 and planner["adaptive"] is adaptive
+        assert planner["robot_switch"] == "tr_pf" and planner["fixed_allocation"] == "reference"  # sim2022's
+    p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.8", "planner=nonadaptive_e0", *keys, *FAST,
+               f"out={out / 'pf0.3_pe0.8_nonadaptive_e0'}")
+    assert p.returncode == 0 and "skipped" in p.stdout, p.stdout + p.stderr  # the same config, the same hash

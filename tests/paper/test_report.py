@@ -248,10 +248,15 @@ def test_findings_and_tables_name_the_world_and_options(tmp_path, world):
     f = (tmp_path / "findings.md").read_text()
     block = f.split("**World and options**")[1].split("\n\n", 2)[1]
     assert f"`{world}`" in block
-    assert "`human.cascade=false`" in block and "`planner.robot_switch=tr_pf`" in block
-    assert "`planner.startable_ties=robot`" in block and "`solver.allocation=classes`" in block
-    assert "`estimator.error_observed_at=selection`" in block and "`dynamics.name=event`" in block
-    assert "`human.take_back`" in block  # not in these manifests: said so
+    # every option that differs from the world's defaults (from the schema's configs), and only those
+    differs = block.split("options that differ from the world's defaults: ")[1].split("\n")[0]
+    assert "`planner.startable_ties=robot`" in differs and "`solver.allocation=classes`" in differs
+    assert "`dynamics.name=event`" in block and "dynamics.name" not in differs  # said always
+    for key, is_default_of_sim2022 in (("human.cascade=false", False), ("planner.robot_switch=tr_pf", True),
+                                       ("estimator.error_observed_at=selection", True)):
+        assert (f"`{key}`" in differs) == (world == "kitting" or not is_default_of_sim2022), (key, differs)
+    assert "human.policy" not in differs  # each world's own policy
+    assert "not in the manifests (" in block and "keys of the schema)" in block  # partial manifests: said so
     assert "null (the world's own robot times)" in block
     assert "this kitting scenario" not in f
     own = "the paper's own simulation world"

@@ -30,12 +30,11 @@ from hrcsim.run import health, manifest
 CELL_KEYS = ("human.p_follow", "human.p_error", "human.drift", "planner.name", "planner.adaptive",
              "planner.fixed_p_f", "planner.fixed_p_e", "seed")
 WORLD_KEYS = ("scenario.name", "scenario.robot_time_ratio")
-OPTION_KEYS = ("human.policy", "scenario.release_on_selection", "human.cascade", "human.take_back",
-               "scenario.sim2022.timing", "robot.plan_time_s",
-               "planner.keep_startable", "planner.preassign", "planner.robot_switch", "planner.assign_when",
-               "planner.startable_ties", "solver.allocation",
-               "estimator.wrong_assign_class", "estimator.normalise_transition", "estimator.error_observed_at",
-               "dynamics.name")
+SHOWN_KEYS = ("dynamics.name",)  # said in every options block, default or not
+# Keys that are not options of a cell's model: what names the cell, how and where it ran, and the
+# sections only other commands read.
+NOT_OPTIONS = (*CELL_KEYS, *WORLD_KEYS, *manifest.EXECUTION_KEYS, "n_humans", "shard")
+UNRECORDED = "(not recorded)"  # world_options' entry: schema keys that some manifest does not hold
 WORLD_DEFAULTS = {"scenario.name": "kitting", "scenario.robot_time_ratio": None}  # manifests from before the keys
 WORLD_TEXT = {
     "kitting": "the kitting room of the user study, not the simulation world the paper's tables come from",
@@ -43,6 +42,7 @@ WORLD_TEXT = {
 }
 RATIO_KEY = "scenario.robot_time_ratio"
 SLUG_CHARS = 80  # the longest folder name of a group
+MISSING_SHOWN = 8  # unrecorded keys named in an options block before "and N more"
 
 
 # --- cells and their collection ---------------------------------------------------------------
@@ -339,22 +339,58 @@ def table_cells(col) -> tuple[dict, dict]:
 # --- the world and options ------------------------------------------------------------------
 
 
+def world_defaults(world: str) -> dict:
+    """The flat default config of a world (``scenario=<world>`` composed from the packaged configs);
+    the kitting room's for a world without a config of its own."""
+    if world not in _DEFAULTS:
+        from hydra import compose, initialize_config_dir
+        from hydra.errors import HydraException
+
+        from hrcsim import config
+
+        config.register()
+        with initialize_config_dir(config_dir=config.conf_dir(), version_base="1.3"):
+            try:
+                cfg = compose(config_name="config", overrides=[f"scenario={world}"])
+            except HydraException:
+                cfg = compose(config_name="config")
+        _DEFAULTS[world] = _flat(manifest.config_dict(cfg))
+    return _DEFAULTS[world]
+
+
+_DEFAULTS: dict = {}
+
+
+def _is_option(key: str) -> bool:
+    return not any(key == k or key.startswith(k + ".") for k in NOT_OPTIONS)
+
+
 def world_options(cells) -> dict:
-    """{key: [distinct values]} of the world keys and the options (OPTION_KEYS) in the cells' manifests;
-    an option that no manifest records is left out."""
+    """{key: [distinct values]} of the world keys, ``SHOWN_KEYS`` and every option whose value in some
+    cell's manifest differs from the defaults of that cell's world (read from the schema's configs);
+    ``UNRECORDED``: the options of the defaults that some manifest does not hold."""
     out: dict = {}
+    unrecorded: set = set()
     for c in cells:
         flat = _flat(c.manifest.get("config") or {})
-        for k in (*WORLD_KEYS, *OPTION_KEYS):
+        world = str(flat.get("scenario.name", WORLD_DEFAULTS["scenario.name"]))
+        defaults = world_defaults(world)
+        keys = [*WORLD_KEYS, *SHOWN_KEYS] + [k for k in defaults if _is_option(k) and k not in SHOWN_KEYS]
+        keys += [k for k in flat if k not in defaults and _is_option(k)]
+        for k in keys:
             if k in flat:
                 v = flat[k]
             elif k in WORLD_DEFAULTS:
                 v = WORLD_DEFAULTS[k]
             else:
+                unrecorded.add(k)
                 continue
-            vals = out.setdefault(k, [])
-            if v not in vals:
-                vals.append(v)
+            if k in WORLD_KEYS or k in SHOWN_KEYS or k not in defaults or v != defaults[k]:
+                vals = out.setdefault(k, [])
+                if v not in vals:
+                    vals.append(v)
+    if unrecorded:
+        out[UNRECORDED] = sorted(unrecorded)
     return out
 
 
@@ -383,14 +419,18 @@ def world_block(opts: dict) -> list[str]:
     else:
         rs = (_vals(ratios) + " (robot times scaled so that total robot time / total human time equals it"
               + ("; null: the world's own" if None in ratios else "") + ")")
-    opt = [f"`{k}={_vals(opts[k])}`" for k in OPTION_KEYS if k in opts]
-    missing = [k for k in OPTION_KEYS if k not in opts]
+    shown = [f"`{k}={_vals(opts[k])}`" for k in SHOWN_KEYS if k in opts]
+    opt = [f"`{k}={_vals(v)}`" for k, v in opts.items() if k not in (*WORLD_KEYS, *SHOWN_KEYS, UNRECORDED)]
     lines = ["**World and options** (from the cells' manifests):", "",
              f"- world (`scenario.name`): {ws}",
              f"- `scenario.robot_time_ratio`: {rs}",
-             "- options: " + (", ".join(opt) if opt else "none recorded")]
+             "- " + ", ".join(shown + ["options that differ from the world's defaults: "
+                                       + (", ".join(opt) if opt else "none")])]
+    missing = opts.get(UNRECORDED) or []
     if missing:
-        lines.append("- not in the manifests: " + ", ".join(f"`{k}`" for k in missing))
+        named = ", ".join(f"`{k}`" for k in missing[:MISSING_SHOWN])
+        more = f" and {len(missing) - MISSING_SHOWN} more" if len(missing) > MISSING_SHOWN else ""
+        lines.append(f"- not in the manifests ({len(missing)} keys of the schema): {named}{more}")
     return lines + [""]
 
 
