@@ -115,6 +115,12 @@ class Num(Leaf):
 
 
 PROB = Num(0.0, 1.0, noun="a probability")
+# solver.cost_scale: a finer time unit only slows the search; measured on one kitting decision set
+# (n_humans=1, defaults): 3e6 solves every decision, 1e7 solves none within solver.deterministic_limit.
+MAX_COST_SCALE = 1_000_000
+# episode.max_unfinished_share: no cell of the paper grid in either world, at N = 1000, has an episode
+# that ends timeout or stuck (docs/results/*/cells.md); 5 % keeps a rare stock-out from failing a run.
+UNFINISHED_SHARE = 0.05
 POSITIVE = Num(0.0, lo_open=True)
 NONNEG = Num(0.0)
 FINITE = Num()
@@ -657,7 +663,8 @@ class SolverConfig:
     seed: int = param(0, Int(0), "CP-SAT's random_seed (a 32-bit signed integer)")
     num_search_workers: int = param(1, Int(1), "CP-SAT search threads per solve")
     presolve: bool = param(False, BOOL, "CP-SAT presolve: off is faster on these small models (benchmarks/README.md)")
-    cost_scale: int = param(100, Int(1), "costs and durations are integers in units of 1/cost_scale s")
+    cost_scale: int = param(100, Int(1, MAX_COST_SCALE), "costs and durations are integers in units of "
+                            "1/cost_scale s")
     max_retries: int = param(5, Int(0), "no-good re-allocations before the greedy fallback")
     processes: int = param(0, Int(0), "worker processes for a batch of decisions; 0 = one per core")
     threads: bool = param(False, BOOL, "plan a batch in that many threads of this process instead of worker "
@@ -708,6 +715,10 @@ class EpisodeConfig:
     max_decisions: int = param(128, Int(1, MAX_RECORD_ROWS), "length of the per-episode belief trajectory record")
     max_events: int = param(4096, Int(1), "safety cap on events per episode before it is marked stuck")
     log_actions: int = param(256, Int(1, MAX_RECORD_ROWS), "rows of the per-episode action log (timeline, Gantt chart)")
+    max_unfinished_share: float = param(
+        UNFINISHED_SHARE, Num(0.0, 1.0, noun="a share"),
+        "share of a cell's episodes that may end timeout or stuck before the cell is degraded (their counts and "
+        "makespans stop at the cap, so the cell's means no longer describe finished tasks); 1: any may")
 
 
 @dataclass

@@ -235,6 +235,32 @@ def _drift_needs_a_time(c):
                        "(when the change happens)")
 
 
+@rule("human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error")
+def _drift_needs_a_target(c):
+    d = c.human.drift
+    if d.at_fraction is not None and d.p_follow is None and d.p_error is None:
+        yield (f"human.drift.at_fraction={d.at_fraction!r}: a change with nothing to change to; give "
+               "human.drift.p_follow and/or human.drift.p_error (the values after it), or leave it null")
+
+
+@rule("human.speed", "episode.timeout_s", "robot", "scenario", "planner.assumed_human_speed")
+def _one_action_fits_an_episode(c):
+    """An action longer than the episode's cap means no episode can finish: refused, not run to zeros."""
+    try:
+        scen = scenario_mod.build(c.scenario, c.robot, float(c.planner.assumed_human_speed))
+    except (OSError, ValueError, KeyError, TypeError):
+        return  # an unreadable scenario is said by the rules above
+    cap = float(c.episode.timeout_s)
+    human = float(scen.human_spot_time(float(c.human.speed)).max())
+    if not human <= cap:
+        yield (f"human.speed={c.human.speed!r}: the human's longest subtask then takes {human:.3g} s, longer than "
+               f"episode.timeout_s={cap:g}: no episode could finish (a speed in m/s, e.g. the nominal 1.2)")
+    robot = float(max(scen.robot_exec_spot.max(), scen.robot_return_exec_s.max())) + float(c.robot.sa_dwell_s)
+    if not robot <= cap:
+        yield (f"robot.sa_dwell_s={c.robot.sa_dwell_s!r}: the robot's longest action then takes {robot:.3g} s, longer "
+               f"than episode.timeout_s={cap:g}: no episode could finish")
+
+
 @rule("population.kind", "population.patterns", "scenario.patterns_file")
 def _study_patterns_known(c):
     if c.population.kind != "study":

@@ -56,7 +56,8 @@ def test_positive_numbers(which, value):
     section, key = which
     cfg = _with(BASE, section, key, value)
     if math.isfinite(value) and value > 0:
-        validate.check(cfg)
+        # a positive value passes its key; only the rule that one action must fit the episode may refuse it
+        assert all("no episode could finish" in m for m in validate.problems(cfg)), validate.problems(cfg)
     else:
         with pytest.raises(validate.ConfigError, match=f"{section}.{key}="):
             validate.check(cfg)
@@ -182,11 +183,22 @@ def test_sim2022_stock_must_cover_the_pattern():
     (["population.held_out_folds=3"], "population.held_out_folds=3: allowed with population.kind='cell': null"),
     (["scenario.robot_table.green=RT9"], "scenario.robot_table.green='RT9': allowed: an entry of scenario.robot_trip_m"),
     (["solver.allocation=classes"], "solver.allocation='classes': allowed with planner.startable_ties='solver': no"),
+    (["human.drift.at_fraction=0.5"], "human.drift.at_fraction=0.5: a change with nothing to change to"),
+    (["human.speed=1e-30"], "human.speed=1e-30: the human's longest subtask then takes"),
+    (["scenario=sim2022", "human.speed=1e-4"], "human.speed=0.0001: the human's longest subtask then takes"),
+    (["robot.sa_dwell_s=1e38"], "robot.sa_dwell_s=1e+38: the robot's longest action then takes"),
+    (["episode.timeout_s=5"], "longer than episode.timeout_s=5: no episode could finish"),
+    (["solver.cost_scale=2147483647"], "solver.cost_scale=2147483647: must be an integer >= 1 and <= 1000000"),
 ])
 def test_rules_across_keys(overrides, words):
     with pytest.raises(validate.ConfigError) as e:
         validate.check(compose_cfg(*overrides))
     assert words in str(e.value)
+
+
+def test_actions_that_fit_an_episode_pass():
+    validate.check(compose_cfg("human.speed=0.05"))  # slow, but each subtask fits in the 3 h cap
+    validate.check(compose_cfg("episode.timeout_s=300", "human.drift.at_fraction=0.5", "human.drift.p_error=0.8"))
 
 
 def test_the_class_allocation_passes_with_an_explicit_tie_rule():

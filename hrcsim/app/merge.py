@@ -93,8 +93,13 @@ def run_merge(out: str, folders: list[str], overwrite: bool = False) -> Path:
 
     from hrcsim import config, validate
 
-    parts = shards([Path(f) for f in folders])
     out_p = Path(out)
+    for f in folders:
+        a, b = out_p.resolve(), Path(f).resolve()
+        if a == b or a in b.parents or b in a.parents:
+            raise MergeError(f"merge: out={out} {'is' if a == b else 'holds or lies in'} the shard folder {f}: the merge "
+                             "would replace the shards it reads; choose a folder apart from them (nothing was written)")
+    parts = shards([Path(f) for f in folders])
     m0 = parts[0][1]
     cfg = whole_config(m0["config"], out_p)
     want = manifest.config_hash(cfg)

@@ -361,6 +361,28 @@ def conflict_text(label: str, ex: Existing, command: str, cfg_dict: dict) -> str
     return f"{label} holds {_describe(ex, command, cfg_dict)}"
 
 
+def refuse_other_cells(root: Path, cells, total: int, label: str) -> None:
+    """Refuse (``OutputError``) when any of the cell folders ``root/name`` of ``cells``, ``(name, config
+    dict, config hash)`` each, holds the results of another config: before a sweep or a study writes them."""
+    clash = []
+    for name, cfg_dict, h in cells:
+        ex = conflict(root / name, "run", cfg_dict, h)
+        if ex is not None:
+            clash.append((name, cfg_dict, ex))
+    if not clash:
+        return
+    lines = [f"  {name}: {conflict_text('', ex, 'run', cfg).strip()}" for name, cfg, ex in clash[:3]]
+    if len(clash) > 3:
+        lines.append(f"  and {len(clash) - 3} more")
+    files = sorted({f for _, _, ex in clash for f in ex.files})
+    raise OutputError(
+        f"{label}: {len(clash)} of {total} cell folders hold the results of another config:\n"
+        + "\n".join(lines)
+        + f"\n  Running would replace their files ({', '.join(files)}).\n  Add overwrite=true (or --force) to "
+        "replace them, or choose another out=; nothing was written"
+    )
+
+
 # --- a command's claim on its folder ---------------------------------------------------------
 
 

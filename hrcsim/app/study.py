@@ -40,12 +40,16 @@ def run_study(cfg) -> None:
 
 
 def _run_study(obj, cfg_dict, out, claim) -> None:
+    planners = {name: compose_planner(name) for name in obj.study.planners}
+    cells = paper_cells.cells(obj.study, planners, obj.human)
+    if not obj.overwrite:  # a cell folder of another config (a sweep's, an earlier study's) is never replaced silently
+        cfgs = [cell_config(cfg_dict, c, planners[c.planner]) for c in cells]
+        output.refuse_other_cells(out, [(sweep_names.cell_name(d), d, manifest.config_hash(d)) for d in cfgs],
+                                  len(cells), claim.label)
     note = claim.note()  # another config's results replaced (overwrite=true), or an unfinished run's files
     if note:
         print(f"hrcsim study: {note}")
     claim.remove_replaced()
-    planners = {name: compose_planner(name) for name in obj.study.planners}
-    cells = paper_cells.cells(obj.study, planners, obj.human)
     print(
         f"hrcsim study: {len(cells)} cells x {obj.n_humans} humans, pattern={obj.scenario.pattern}, "
         f"dynamics={obj.dynamics.name}, seed={obj.seed}",
@@ -63,10 +67,16 @@ def _run_study(obj, cfg_dict, out, claim) -> None:
     counts = df.status.value_counts()
     print("status: " + ", ".join(f"{k}={int(v)}" for k, v in counts.items()))
     print(timing_line(r))
-    h = health.assess(obj, df)  # fallback plans, wall-clock-limited plans, episodes that did not end
+    # fallback plans, wall-clock-limited plans, episodes that did not end; timed-out and stuck ones per cell
+    h = health.assess(obj, df, unfinished=False)
+    cell_health = [health.assess(obj, df[df["cell"].to_numpy() == k]) for k in range(len(cells))]
+    for k, hc in enumerate(cell_health):
+        name = sweep_names.cell_name(cell_config(cfg_dict, cells[k], planners[cells[k].planner]))
+        h.problems += [f"cell {name}: {p}" for p in hc.problems if p not in h.problems]
+        h.warnings += [f"cell {name}: {w}" for w in hc.warnings if w not in h.warnings]
     for line in h.lines():
         print(line)
-    files = write_cells(out, batch, cells, planners, cfg_dict, h, time.perf_counter() - t0)
+    files = write_cells(out, batch, cells, planners, cfg_dict, cell_health, time.perf_counter() - t0)
     shutil.rmtree(batch)
     print(f"wrote {len(cells)} cell folders (episodes, trajectories, actions, manifest.json) into {out}")
     print(f"wrote {output.write_record(out, 'study', cfg_dict, files)}")  # last: the study is finished
@@ -88,8 +98,8 @@ def cell_config(cfg_dict: dict, cell, planner_cfg) -> dict:
             "planner": planner}
 
 
-def write_cells(out: Path, batch: Path, cells, planners: dict, cfg_dict: dict, h, wall_s: float) -> list:
-    """Split the batch's tables into one folder per cell with its manifest; the files written."""
+def write_cells(out: Path, batch: Path, cells, planners: dict, cfg_dict: dict, cell_health, wall_s: float) -> list:
+    """Split the batch's tables into one folder per cell with its manifest (and its health); the files written."""
     episodes = pd.read_parquet(batch / "episodes.parquet")
     tables = {k: pd.read_parquet(batch / f"{k}.parquet") for k in ("trajectories", "actions")}
     files = []
@@ -106,6 +116,6 @@ def write_cells(out: Path, batch: Path, cells, planners: dict, cfg_dict: dict, h
             paths.append(results.write_parquet(part, d / f"{name}.parquet"))
         ov = [f"human.p_follow={cell.p_follow}", f"human.p_error={cell.p_error}", f"planner={cell.planner}"]
         paths.append(manifest.write(d, cfg, paths, cell=dataclasses.asdict(cell), overrides=ov,
-                                    wall_s=round(wall_s, 3), extra={"study_cell": k, **h.manifest_extra(cfg)}))
+                                    wall_s=round(wall_s, 3), extra={"study_cell": k, **cell_health[k].manifest_extra(cfg)}))
         files += paths
     return files

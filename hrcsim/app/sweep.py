@@ -162,25 +162,8 @@ def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool
 
 def _refuse_other_configs(root: Path, cells: list[Cell], done: set, label: str) -> None:
     """Refuse, before any cell runs, cell folders that hold another config's results (without overwrite=true)."""
-    clash = []
-    for c in cells:
-        if c.name in done or c.config.get("overwrite"):
-            continue
-        ex = output.conflict(root / c.name, "run", c.config, c.config_hash)
-        if ex is not None:
-            clash.append((c, ex))
-    if not clash:
-        return
-    lines = [f"  {c.name}: {output.conflict_text('', ex, 'run', c.config).strip()}" for c, ex in clash[:3]]
-    if len(clash) > 3:
-        lines.append(f"  and {len(clash) - 3} more")
-    files = sorted({f for _, ex in clash for f in ex.files})
-    raise output.OutputError(
-        f"{label}: {len(clash)} of {len(cells)} cell folders hold the results of another config:\n"
-        + "\n".join(lines)
-        + f"\n  Running would replace their files ({', '.join(files)}).\n  Add overwrite=true (or --force) to "
-        "replace them, or choose another out=; nothing was written"
-    )
+    output.refuse_other_cells(root, [(c.name, c.config, c.config_hash) for c in cells
+                                     if c.name not in done and not c.config.get("overwrite")], len(cells), label)
 
 
 def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path, extra, task) -> str:

@@ -13,6 +13,9 @@ cell) after it is written, and looks for the three ways a run can look fine and 
   so they cannot pass to later rounds or cells: ``hrcsim.planning.pool``.)
 * **episodes that did not end**: still running when their batch reached the round cap (status
   ``round_cap``, ``simulate.max_rounds``), or in any other status that is not final. Any degrades the run.
+* **episodes that did not complete the task** (status ``timeout`` or ``stuck``): their counts and makespans
+  stop at the cap. Any is warned about; a share above ``episode.max_unfinished_share`` (default 5 %)
+  degrades the cell, so that a cell of timed-out episodes never reports its zeros as results.
 
 A degraded run still writes its tables; the manifest records ``health`` (the counts, the problems and the
 warnings) and, for a degraded run, the format ``hrcsim-cell/1+degraded`` instead of ``hrcsim-cell/1``
@@ -33,6 +36,9 @@ from pathlib import Path
 from hrcsim.errors import UserError
 from hrcsim.run import manifest
 from hrcsim.run.metrics import FINAL_STATUSES, STATUS_ROUND_CAP
+
+UNFINISHED = ("timeout", "stuck")  # final statuses of an episode whose task was not completed
+UNFINISHED_KEY = "episode.max_unfinished_share"
 
 DEGRADED_FORMAT = manifest.FORMAT + manifest.DEGRADED_SUFFIX  # the format of a degraded cell's manifest: verify refuses it
 SHARE_KEY = "solver.max_fallback_share"
@@ -119,9 +125,10 @@ class Health:
         raise DegradedRun(f"{what}: degraded run: " + "; ".join(self.problems) + tail)
 
 
-def assess(cfg, episodes) -> Health:
+def assess(cfg, episodes, unfinished: bool = True) -> Health:
     """The health of a run from its episode table (``n_decisions``, ``n_fallback_plans``,
-    ``n_wall_limited_plans``, ``status``) and its config (``solver.*``, ``episode.max_events``)."""
+    ``n_wall_limited_plans``, ``status``) and its config (``solver.*``, ``episode.*``); ``unfinished``:
+    whether the share of timed-out and stuck episodes is judged here (a study judges it per cell)."""
     share = allowed_share(cfg)
 
     def total(col) -> int:
@@ -151,6 +158,17 @@ def assess(cfg, episodes) -> Health:
         h.problems.append(f"{h.round_capped} of {len(episodes)} episodes were still running when their batch "
                           f"reached the round cap ({int(cfg.episode.max_events)} rounds, episode.max_events) and "
                           f"end with status {STATUS_ROUND_CAP!r} (raise episode.max_events)")
+    unfinished = {s: statuses[s] for s in UNFINISHED if statuses.get(s)} if unfinished else {}
+    if unfinished:
+        n_un, limit = sum(unfinished.values()), float(cfg.episode.max_unfinished_share)
+        text = (f"{n_un} of {len(episodes)} episodes ({_pct(n_un, len(episodes))}) did not complete the task ("
+                + ", ".join(f"{s}={n}" for s, n in unfinished.items()) + "): their counts and makespans stop "
+                f"where the episode did (episode.timeout_s={cfg.episode.timeout_s:g})")
+        if n_un / len(episodes) > limit:
+            h.problems.append(text + f"; more than {UNFINISHED_KEY}={limit:g} allows, so the means do not describe "
+                              f"finished tasks (raise episode.timeout_s, or set {UNFINISHED_KEY} to accept them)")
+        else:
+            h.warnings.append(text + f" (accepted: {UNFINISHED_KEY}={limit:g})")
     other = {s: n for s, n in statuses.items() if s not in FINAL_STATUSES}
     if other:
         h.problems.append(f"{sum(other.values())} episodes ended in a status that is not final ("

@@ -81,6 +81,12 @@ def test_shards_merge_into_exactly_the_whole_runs_folder(tmp_path):
         assert manifest.verify(d).ok
 
     merged = tmp_path / "merged"
+    before = {d: (d / "episodes.parquet").read_bytes() for d in dirs}
+    for out in (dirs[0], shards):  # out= one of the shards, or the folder that holds them: refused, nothing lost
+        p = hrcsim("merge", f"out={out}", *map(str, dirs), "--force")
+        assert p.returncode == 2 and "would replace the shards it reads" in p.stderr, p.stdout + p.stderr
+        assert "Traceback" not in p.stderr
+    assert {d: (d / "episodes.parquet").read_bytes() for d in dirs} == before and manifest.verify(dirs[0]).ok
     p = hrcsim("merge", f"out={merged}", *map(str, reversed(dirs)))  # any order
     assert p.returncode == 0, p.stdout + p.stderr
     for t in TABLES:

@@ -67,3 +67,20 @@ def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.8", "planner=nonadaptive_e0", *keys, *FAST,
                f"out={out / 'pf0.3_pe0.8_nonadaptive_e0'}")
     assert p.returncode == 0 and "skipped" in p.stdout, p.stdout + p.stderr  # the same config, the same hash
+
+
+def test_study_into_a_sweep_folder_of_another_config_is_refused(tmp_path):
+    """Cell folders of another config (a sweep's) are never replaced without --force."""
+    out = tmp_path / "sweep"
+    f = tmp_path / "s.yaml"
+    f.write_text("params:\n  human.p_error: [0.1]\n  planner: [adaptive]\n")
+    p = hrcsim("sweep", str(f), "human.p_follow=0.3", "n_humans=2", *FAST[1:], f"out={out}")
+    assert p.returncode == 0, p.stdout + p.stderr
+    cell = out / "pf0.3_pe0.1_adaptive"
+    before = (cell / "manifest.json").read_bytes()
+    p = hrcsim("study", *GRID, *FAST, f"out={out}")  # n_humans=3: another config in that cell's folder
+    assert p.returncode == 2 and "1 of 4 cell folders hold the results of another config" in p.stderr, p.stderr
+    assert "n_humans: 2 -> 3" in p.stderr and (cell / "manifest.json").read_bytes() == before
+    p = hrcsim("study", *GRID, *FAST, f"out={out}", "--force")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert json.loads((cell / "manifest.json").read_text())["n_humans"] == 3

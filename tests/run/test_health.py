@@ -116,3 +116,19 @@ def test_a_degraded_cell_is_not_verified_and_says_why(tmp_path):
     assert not v.ok and "degraded" in v.reason and "3 greedy fallback plans" in v.reason
     (tmp_path / manifest.NAME).write_text("{not json")
     assert manifest.verify(tmp_path, "abc").reason == "manifest unreadable"
+
+
+def test_a_cell_whose_episodes_time_out_is_degraded_not_reported_as_zeros(tmp_path, capsys):
+    """Every episode stops at a 300 s cap: the run says so, exits 2, and the report leaves the cell out."""
+    out = tmp_path / "short"
+    assert run_cell(out, "episode.timeout_s=300") == 2
+    text = capsys.readouterr()
+    assert "health: DEGRADED" in text.out and "2 of 2 episodes (100.0%) did not complete the task (timeout=2)" in text.out
+    assert "episode.max_unfinished_share=0.05" in text.err
+    m = read_manifest(out)
+    assert m["format"] == manifest.FORMAT + manifest.DEGRADED_SUFFIX and m["health"]["statuses"] == {"timeout": 2}
+    assert not manifest.verify(out)
+    # accepted when asked: a warning, and a cell that verifies
+    ok = tmp_path / "accepted"
+    assert run_cell(ok, "episode.timeout_s=300", "episode.max_unfinished_share=1") == 0
+    assert "WARNING: 2 of 2 episodes" in capsys.readouterr().out and manifest.verify(ok)
