@@ -50,11 +50,11 @@ SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [--trust] [hydra
               local joblib processes (hydra.launcher.n_jobs=K)
 """
 
-REPORT_USAGE = """usage: hrcsim report DIR [--out OUT] [--no-figures]
+REPORT_USAGE = """usage: hrcsim report DIR [out=OUT] [--no-figures]
 
   DIR           a sweep folder (hrcsim sweep ... out=DIR, hydra.sweep.dir of hrcsim run -m,
                 or the out= folder of hrcsim study)
-  --out OUT     where to write (default: DIR)
+  out=OUT       where to write (default: DIR; --out OUT is the same)
   --no-figures  tables and findings only
 """
 
@@ -118,8 +118,16 @@ def _quiet_libraries() -> None:
     noise.quiet()
 
 
+def _refused_first() -> None:
+    """A folder the output callback refused is said before the task imports JAX (seconds later)."""
+    from hrcsim.app import output
+
+    _guarded(output.raise_if_refused)
+
+
 # Hydra tasks: module-level functions, so that a launcher can pickle them.
 def task_run(cfg) -> None:
+    _refused_first()
     _quiet_libraries()
     from hrcsim.app import run
 
@@ -127,6 +135,7 @@ def task_run(cfg) -> None:
 
 
 def task_study(cfg) -> None:
+    _refused_first()
     _quiet_libraries()
     from hrcsim.app import study
 
@@ -134,6 +143,7 @@ def task_study(cfg) -> None:
 
 
 def task_render(cfg) -> None:
+    _refused_first()
     _quiet_libraries()
     from hrcsim.app import render
 
@@ -209,7 +219,7 @@ def cmd_report(args: list[str]) -> int:
             out = next(it, None)
             if out is None:
                 _fail("report: --out needs a folder")
-        elif a.startswith("--out="):
+        elif a.startswith(("--out=", "out=")):
             out = a.split("=", 1)[1]
         elif a == "--no-figures":
             figures = False

@@ -4,12 +4,26 @@ from __future__ import annotations
 
 import sys
 
+from pathlib import Path
+
+from hrcsim.app import output
 from hrcsim.paper import report as paper_report
-from hrcsim.paper.report.common import verdict
+from hrcsim.paper.report.common import ReportError, verdict
 
 
 def run_report(root: str, out: str | None = None, figures: bool = True) -> dict:
-    """Build the report of the sweep folder ``root`` into ``out`` (default: ``root``) and say what it wrote."""
+    """Build the report of the sweep folder ``root`` into ``out`` (default: ``root``) and say what it wrote.
+
+    The folder written is checked and locked first (``hrcsim.app.output``): a file, an unwritable place or a
+    folder that a running sweep holds is refused before anything is read or written."""
+    if not Path(root).is_dir():
+        raise ReportError(f"{root}: not a folder (hrcsim report DIR reads a sweep folder)")
+    label = f"out={out}" if out else f"the report folder {root}"
+    with output.claim(out or root, label, "report"):
+        return _report(root, out, figures)
+
+
+def _report(root: str, out: str | None, figures: bool) -> dict:
     r = paper_report.build(root, out, figures)
     col = r["collection"]
     print(f"hrcsim report: {len(col.cells)} cells from {col.root}"

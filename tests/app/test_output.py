@@ -108,6 +108,26 @@ def test_a_folder_held_by_another_process_is_refused_for_every_command(tmp_path)
     assert not (out / HOLDER).exists()
 
 
+def test_a_held_folder_is_refused_before_jax_is_imported(tmp_path):
+    """The refusal comes in about a second, not after JAX's import (seconds on this machine)."""
+    import subprocess
+    import sys
+
+    from hrcsim.app import output
+
+    out = tmp_path / "held"
+    output.acquire(out, f"out={out}")
+    try:
+        for command in ("run", "study", "render"):
+            p = subprocess.run([sys.executable, "-X", "importtime", "-m", "hrcsim.cli", command, *FAST, f"out={out}"],
+                               capture_output=True, text=True, timeout=300, cwd=tmp_path)
+            assert p.returncode == 2 and "is in use by another hrcsim" in p.stderr, p.stderr[-2000:]
+            imported = {line.split("|")[-1].strip() for line in p.stderr.splitlines() if line.startswith("import time:")}
+            assert "jax" not in imported and "hrcsim.app" in imported, command
+    finally:
+        output.release(out)
+
+
 def test_the_lock_is_reentrant_in_a_process_and_released_with_its_last_hold(tmp_path):
     from hrcsim.app import output
 

@@ -4,6 +4,7 @@ The statistics have their tests in tests/test_stats.py, the report's modules the
 
 from __future__ import annotations
 
+import os
 import re
 
 import numpy as np
@@ -463,3 +464,34 @@ def test_time_ratio_sweep_file_plans_the_27_cells_at_five_ratios():
     groups = report.group_cells(fake)
     assert [g.ratio for g in groups] == [1.0, 1.5, 2.0, 3.0, 4.5]
     assert all(len(g.cells) == 27 for g in groups)
+
+
+def test_the_report_folder_is_checked_and_locked_before_anything_is_written(tmp_path):
+    """A file, an unwritable place and a folder a running command holds are refused with exit 2."""
+    import subprocess
+    import sys
+
+    from hrcsim.app import output
+
+    rng = np.random.default_rng(0)
+    root = tmp_path / "sweep"
+    fake_cell(root, "pf0.3_pe0.1_adaptive", "adaptive", 0.3, 0.1, rng)
+
+    def report_cmd(*args):
+        return subprocess.run([sys.executable, "-m", "hrcsim.cli", "report", str(root), "--no-figures", *args],
+                              capture_output=True, text=True, timeout=300)
+
+    (tmp_path / "a_file").write_text("")
+    for args, words in ((["out=" + str(tmp_path / "a_file")], "is an existing file, not a folder"),
+                        (["--out", "/proc/none/x"], "cannot create the folder")):
+        p = report_cmd(*args)
+        assert p.returncode == 2 and words in p.stderr and "Traceback" not in p.stderr, p.stderr
+    output.acquire(root, "a sweep")  # as a running sweep holds its folder
+    try:
+        p = report_cmd()
+        assert p.returncode == 2 and f"is in use by another hrcsim: pid {os.getpid()}" in p.stderr, p.stderr
+        assert not (root / "table3.md").exists()
+    finally:
+        output.release(root)
+    p = report_cmd(f"out={tmp_path / 'rep'}")  # out= as for every other command
+    assert p.returncode == 0 and (tmp_path / "rep" / "table3.md").exists(), p.stderr
