@@ -35,6 +35,7 @@ USAGE = __doc__.split("\n\n")[1]
 EXIT_USER_ERROR = 2  # a user's mistake: any config error (Hydra's included), a bad path, a degraded run
 EXIT_INTERNAL = 1  # an error of hrcsim itself (Python's and Hydra's code for an uncaught exception)
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+EXIT_TERMINATED = 143  # 128 + SIGTERM
 EXIT_INCOMPLETE = EXIT_INTERNAL  # a sweep that ended with cells missing (a cell failed)
 # A Ctrl-C dropped in a finalizer is raised again this long after (the callback has returned by then).
 REDELIVER_AFTER_S = 0.05
@@ -291,16 +292,62 @@ def redeliver_lost_interrupts() -> None:
     sys.unraisablehook = hook
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler's kill, ``kill PID``), raised in the main thread as a Ctrl-C is, so that the
+    same clean-up runs: temp files removed, finished cells kept."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
+class PipeSafe:
+    """A standard stream whose reader may go away (``hrcsim run ... | head -1``): once a write finds the pipe
+    closed, the stream is pointed at /dev/null and the command runs on to its manifest, silently."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _closed(self) -> None:
+        import os
+
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        except (OSError, ValueError):
+            pass
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._closed()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._closed()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
     redeliver_lost_interrupts()
+    signal.signal(signal.SIGTERM, _terminate)
+    sys.stdout = PipeSafe(sys.stdout)
     try:
         return _main(argv)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         # Every table goes to a temp file renamed only when complete, and a cell's manifest
         # is written last: what an interrupt leaves is either finished or recomputed next time.
-        print("hrcsim: interrupted; no partial result file was written (a cell without a verified "
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"hrcsim: {what}; no partial result file was written (a cell without a verified "
               "manifest.json is recomputed when the command is run again)", file=sys.stderr, flush=True)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
 
 
 def _main(argv: list[str] | None = None) -> int:

@@ -267,3 +267,17 @@ def test_an_interrupt_dropped_in_a_callback_is_delivered_again(mode, wait_s, out
                        timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == outcome, (p.stdout, p.stderr)
+
+
+def test_a_reader_that_goes_away_neither_breaks_a_command_nor_loses_its_run(tmp_path):
+    """``hrcsim --help | head -1`` and ``hrcsim run ... | head -1``: no traceback, and the run finishes."""
+    for args in (["--help"], ["run", "--help"]):
+        p = subprocess.run(f"{sys.executable} -m hrcsim.cli {' '.join(args)} | head -1", shell=True,
+                           capture_output=True, text=True, timeout=300, executable="/bin/bash")
+        assert p.stdout.startswith("usage: hrcsim") and "Error" not in p.stderr, p.stderr
+    out = tmp_path / "cell"
+    p = subprocess.run(f"set -o pipefail; {sys.executable} -m hrcsim.cli run n_humans=2 dynamics=event quiet=true "
+                       f"solver.processes=1 out={out} | head -1", shell=True, capture_output=True, text=True,
+                       timeout=600, executable="/bin/bash")
+    assert p.returncode == 0 and "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
+    assert (out / "manifest.json").exists()

@@ -406,7 +406,7 @@ def simulate(cfg, cells: list[population.Cell], n: int | None = None, progress=N
 
 
 def _commit(sinks: dict) -> dict:
-    """Rename every streamed table into place; a SIGINT meanwhile is held until all are renamed."""
+    """Rename every streamed table into place; a SIGINT or SIGTERM meanwhile is held until all are renamed."""
     if not sinks:
         return {}
     import signal
@@ -415,15 +415,18 @@ def _commit(sinks: dict) -> dict:
     if threading.current_thread() is not threading.main_thread():
         return {k: s.commit() for k, s in sinks.items()}
     got = []
-    old = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    held = (signal.SIGINT, signal.SIGTERM)
+    old = {sig: signal.signal(sig, lambda signum, frame: got.append(signum)) for sig in held}
     try:
         return {k: s.commit() for k, s in sinks.items()}
     finally:
-        signal.signal(signal.SIGINT, old)
-        if got and callable(old):
-            old(signal.SIGINT, None)  # Python's default handler: KeyboardInterrupt, now
-        elif got and old == signal.SIG_DFL:
-            raise KeyboardInterrupt
+        for sig in held:
+            signal.signal(sig, old[sig])
+        for sig in dict.fromkeys(got):  # each held signal once, as its own handler takes it
+            if callable(old[sig]):
+                old[sig](sig, None)  # Python's SIGINT handler (KeyboardInterrupt), the CLI's SIGTERM one
+            elif sig == signal.SIGINT and old[sig] == signal.SIG_DFL:
+                raise KeyboardInterrupt
 
 
 def _account(timing, compiled, name, dt, field_name):

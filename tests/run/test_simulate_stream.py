@@ -124,7 +124,9 @@ def test_interrupted_simulate_leaves_no_final_file(tmp_path):
 
 
 @pytest.mark.slow
-def test_sigint_to_a_run_leaves_no_partial_parquet(tmp_path):
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_sigint_or_sigterm_to_a_run_leaves_no_partial_parquet(tmp_path, sig, code, word):
+    """Ctrl-C (to the process group) and SIGTERM (to the process, as ``kill`` or a scheduler sends it)."""
     out = tmp_path / "cell"
     args = _cli_with_sigint("run", "n_humans=40", "batch_size=4", f"out={out}", "solver.processes=1",
                             "dynamics=event")
@@ -137,13 +139,16 @@ def test_sigint_to_a_run_leaves_no_partial_parquet(tmp_path):
             assert proc.poll() is None, proc.communicate()
             assert time.time() - t0 < 300
             time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the whole process group
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the whole process group
+        else:
+            proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    assert proc.returncode == 130, (proc.returncode, stderr)
-    assert "interrupted" in stderr and "Traceback" not in stderr, stderr
+    assert proc.returncode == code, (proc.returncode, stderr)
+    assert word in stderr and "Traceback" not in stderr, stderr
     # No final Parquet, no temp file, no manifest: only the folder's lock and Hydra's job log.
     assert sorted(p.name for p in out.iterdir() if p.name not in (".hrcsim-lock", ".hrcsim-lock.json")) in ([], ["cli.log"])
