@@ -406,14 +406,44 @@ def expand_checked(overrides: list[str]) -> list[list[str]]:
         raise SweepError(str(validate.from_hydra(exc, overrides))) from None
 
 
+def merge_repeats(overrides: list[str]) -> tuple[list[str], list[str]]:
+    """The overrides with every value a sweep lists twice (``0.3,0.30``, ``seed=0,1,0``) listed once, and
+    a note per merged key: two jobs of one cell would fight over its folder."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ChoiceSweep
+
+    out, notes = [], []
+    for text, o in zip(overrides, OverridesParser.create().parse_overrides(overrides=overrides)):
+        v = o.value() if o.is_sweep_override() else None
+        if not isinstance(v, ChoiceSweep) or getattr(v, "simple_form", True) is False:
+            out.append(text)
+            continue
+        once = []
+        for x in v.list:
+            if not any(type(x) is type(y) and x == y for y in once):
+                once.append(x)
+        if len(once) == len(v.list):
+            out.append(text)
+            continue
+        notes.append(f"{o.get_key_element()}: {len(v.list)} values name {len(once)} cell{'s' if len(once) > 1 else ''}; each is run once")
+        out.append(f"{o.get_key_element()}=" + ",".join(hydra_value(x) for x in once))
+    return out, notes
+
+
 def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Cell], list[str]]:
     """Per grid, the overrides of its Hydra multirun; every cell, composed and checked; the varying keys.
 
-    Raises SweepError naming the key and what is allowed when any cell's config is invalid.
+    A value swept twice is swept once (``merge_repeats``). Raises SweepError naming the key and what is
+    allowed when any cell's config is invalid, and when two jobs would still be one cell.
     """
     from hrcsim.run import manifest
 
-    grids = [spec.fixed + g + cli_overrides for g in spec.grids]
+    grids = []
+    for g in spec.grids:
+        merged, notes = merge_repeats(spec.fixed + g + cli_overrides)
+        for n in notes:
+            print(f"hrcsim sweep: {n}")
+        grids.append(merged)
     all_jobs = [j for g in grids for j in expand_checked(g)]
     varying = _varying(all_jobs)
     cells: list[Cell] = []
@@ -427,5 +457,9 @@ def plan(spec: Spec, cli_overrides: list[str]) -> tuple[list[list[str]], list[Ce
                 f"two different cells would share the folder {c.name!r}:\n  {' '.join(seen[c.name].overrides)}\n"
                 f"  {' '.join(c.overrides)}"
             )
+        if c.name in seen:
+            raise SweepError(f"two jobs of the sweep are one cell ({c.name}), and would write its folder at once:\n"
+                             f"  {' '.join(seen[c.name].overrides)}\n  {' '.join(c.overrides)}\n  give each cell once "
+                             "(two grids, or a grid and params, that list the same values)")
         seen[c.name] = c
     return grids, list(seen.values()), varying

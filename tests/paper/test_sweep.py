@@ -301,3 +301,20 @@ def test_resumed_sweep_recomputes_a_corrupt_cell(tmp_path):
     assert "1 already done" in p.stdout
     assert (good / "manifest.json").stat().st_mtime_ns == st.st_mtime_ns
     assert manifest.verify(bad).ok
+
+
+def test_a_value_swept_twice_is_one_cell_run_once(tmp_path, capsys):
+    """[0.3, 0.30] in a file, seed=0,1,0 on the command line: each cell once, said, so no two jobs share a folder."""
+    spec = sweep.load_spec(sweep_file(tmp_path, "params:\n  human.p_follow: [0.3, 0.30, 0.6]\n"))
+    grids, cells, _ = sweep.plan(spec, ["seed=0,1,0"])
+    assert sorted(c.name for c in cells) == sorted(f"pf{p}_pe0.1_adaptive_seed{s}" for p in ("0.3", "0.6") for s in (0, 1))
+    jobs = [j for g in grids for j in sweep.expand(g)]
+    assert len(jobs) == len(cells) == 4  # what Hydra launches: one job per cell
+    out = capsys.readouterr().out
+    assert "human.p_follow: 3 values name 2 cells" in out and "seed: 3 values name 2 cells" in out
+
+
+def test_two_grids_that_name_one_cell_are_refused(tmp_path):
+    spec = sweep.load_spec(sweep_file(tmp_path, "grids:\n  - {human.p_follow: [0.3, 0.6]}\n  - {human.p_follow: [0.6]}\n"))
+    with pytest.raises(sweep.SweepError, match=r"two jobs of the sweep are one cell \(pf0.6_pe0.1_adaptive\)"):
+        sweep.plan(spec, [])
