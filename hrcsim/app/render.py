@@ -26,12 +26,12 @@ def _render(obj, out: Path) -> list[Path]:
     from hrcsim.pictures import render
 
     world = str(obj.scenario.name)
-    if pictures and obj.dynamics.name == "mjx" and world != "kitting":
-        # The MJX positions are in that world's scene; the pictures draw the kitting room.
+    if pictures and world != "kitting":
+        # The room pictures are of the kitting room's scene; another world's episode would be drawn in it.
         raise render.RenderError(
-            f"scenario={world} with dynamics=mjx: the room pictures draw the kitting room only, and this "
-            f"episode's MJX positions are in the {world} scene; allowed: scenario=kitting, or "
-            "render.frames=false render.gif=false (charts only)")
+            f"scenario={world}: the room pictures draw the kitting room only, not the {world} world this episode "
+            "runs in; allowed: scenario=kitting, or render.frames=false render.gif=false (the Gantt chart, the "
+            "beliefs and the action log of this episode)")
     backend = render.select_gl_backend() if pictures else ""  # before mujoco is imported: GL is fixed then
     import numpy as np
 

@@ -228,9 +228,14 @@ def test_cli_draws_a_mjx_episode_from_its_trace(gl, tmp_path):
     assert decode_mp4(tmp_path / "room.mp4") == (6, render.even_size(*size))
 
 
-def test_mjx_pictures_of_another_world_are_refused(tmp_path):
-    p = _hrcsim("render", "scenario=sim2022", "dynamics=mjx", f"out={tmp_path}")
+@pytest.mark.parametrize("dynamics", ["mjx", "event"])
+def test_pictures_of_another_world_are_refused_and_its_charts_drawn(tmp_path, dynamics):
+    p = _hrcsim("render", "scenario=sim2022", f"dynamics={dynamics}", f"out={tmp_path / 'pics'}")
     assert p.returncode == 2
     msg = p.stdout + p.stderr
-    assert "scenario=sim2022 with dynamics=mjx" in msg and "Traceback" not in msg
-    assert not (tmp_path / "gantt.png").exists()
+    assert "scenario=sim2022: the room pictures draw the kitting room only" in msg and "Traceback" not in msg
+    assert not (tmp_path / "pics" / "gantt.png").exists()
+    p = _hrcsim("render", "scenario=sim2022", f"dynamics={dynamics}", "render.frames=false", "render.gif=false",
+                f"out={tmp_path / 'charts'}")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert (tmp_path / "charts" / "gantt.png").exists() and not (tmp_path / "charts" / "frames").exists()
