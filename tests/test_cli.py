@@ -281,3 +281,17 @@ def test_a_reader_that_goes_away_neither_breaks_a_command_nor_loses_its_run(tmp_
                        timeout=600, executable="/bin/bash")
     assert p.returncode == 0 and "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
     assert (out / "manifest.json").exists()
+
+
+def test_a_logged_run_says_it_compiles_and_keeps_library_chatter_out(tmp_path):
+    """Output to a file (not a terminal): the compile notice on stderr at once, no matplotlib INFO line on
+    stdout (its font cache is built on a first run: an empty MPLCONFIGDIR)."""
+    import os
+
+    env = {**os.environ, "MPLCONFIGDIR": str(tmp_path / "mpl")}
+    p = subprocess.run([sys.executable, "-m", "hrcsim.cli", "render", "dynamics=event", "render.frames=false",
+                        "render.gif=false", f"out={tmp_path / 'r'}"], capture_output=True, text=True, timeout=600,
+                       env=env)
+    assert p.returncode == 0, p.stderr
+    assert "hrcsim: compiling round functions" in p.stderr
+    assert "matplotlib" not in p.stdout and "fontManager" not in p.stdout + p.stderr, p.stdout

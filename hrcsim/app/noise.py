@@ -5,7 +5,7 @@
   module with stdout captured and logs what it printed at DEBUG (logger ``mujoco.mjx.warp``).
 - PyOpenGL logs "No OpenGL_accelerate module loaded" at INFO, which Hydra's job logging
   shows; it becomes a DEBUG record.
-- JAX logs its backend probing at INFO.
+- JAX logs its backend probing at INFO; matplotlib logs building its font cache (a first run) at INFO.
 
 ``hydra.verbose=true`` (or a DEBUG root logger) shows them again. Nothing here imports JAX
 or MuJoCo: ``quiet()`` is called before they are.
@@ -22,7 +22,7 @@ import sys
 
 PRINTS_AT_IMPORT = ("mujoco.mjx.warp",)  # modules that print on stdout when imported
 INFO_AS_DEBUG = ("OpenGL.acceleratesupport",)  # loggers whose INFO records are debug detail
-QUIETER = {"jax": logging.WARNING}
+QUIETER = {"jax": logging.WARNING, "matplotlib": logging.WARNING}  # matplotlib: "generated new fontManager" on a first run
 
 
 class _CapturingLoader(importlib.abc.Loader):

@@ -170,7 +170,10 @@ class Episodes(_Phase):
         if compiling:
             if not _ANNOUNCED["compile"]:
                 _ANNOUNCED["compile"] = True
-                self.bar.write(f"hrcsim: {COMPILE_NOTE}")
+                if self.bar.tty:
+                    self.bar.write(f"hrcsim: {COMPILE_NOTE}")
+                else:  # a log: said at once, since the bar's first line comes a minute later
+                    print(f"hrcsim: {COMPILE_NOTE}", file=sys.stderr, flush=True)
             self.bar.tick("compiling")
             return
         self.bar.bar.set_postfix_str("", refresh=False)
