@@ -31,6 +31,13 @@ def test_run_writes_parquet_and_prints_summary(tmp_path):
     assert len(df) == 3 and (df.p_follow == 0.3).all() and (df.planner == "adaptive").all()
     tr = pd.read_parquet(out / "trajectories.parquet")
     assert set(tr.row) == {0, 1, 2}
+    # the same command again: skipped, with the cell's numbers
+    first = p.stdout
+    p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.4", "planner=adaptive", "n_humans=3", "seed=0",
+               f"out={out}", "quiet=true", "solver.processes=1", "dynamics=event")
+    assert p.returncode == 0 and "skipped; its numbers:" in p.stdout, p.stderr
+    row = next(line for line in first.splitlines() if line.strip().startswith("n_human_errors"))
+    assert row in p.stdout
 
 
 def test_help_lists_config_groups():
