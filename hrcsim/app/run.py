@@ -25,6 +25,15 @@ SUMMARY_METRICS = {
 }
 
 
+def drift_text(cell) -> str:
+    """`` drift: at 0.5 of the spots p_follow -> 0.9`` for a human who changes (human.drift), else ''."""
+    if cell.drift_at is None:
+        return ""
+    to = [f"{k} -> {v:g}" for k, v in (("p_follow", cell.p_follow_after), ("p_error", cell.p_error_after))
+          if v is not None]
+    return f" drift: at {cell.drift_at:g} of the spots placed {', '.join(to)}"
+
+
 def summary_lines(df) -> list[str]:
     """The run's summary: per metric, ``mean [95% CI] unit`` over the episodes."""
     lines = [f"  {'mean [95% CI] of ' + str(len(df)) + ' episodes':22s}"]
@@ -141,7 +150,7 @@ def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
         return _run_study_population(obj, cfg_dict, out, t0)
     cell = population.cell_from_config(obj.human, obj.planner)
     print(
-        f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error} "
+        f"hrcsim run: planner={cell.planner} p_follow={cell.p_follow} p_error={cell.p_error}{drift_text(cell)} "
         f"pattern={obj.scenario.pattern} dynamics={obj.dynamics.name} N={obj.n_humans} seed={obj.seed}"
     )
     table, extra = None, {}

@@ -89,7 +89,7 @@ class EpisodeState(NamedTuple):
     h_own: jax.Array  # bool: the human thought about an own placement; it leads when it decides next
     p_follow: jax.Array  # current behaviour (after any drift)
     p_error: jax.Array
-    drifted: jax.Array
+    t_drift: jax.Array  # when the human's behaviour changed (human.drift; inf: not, or not yet)
     r_phase: jax.Array  # R_* above
     r_act: jax.Array
     r_spot: jax.Array

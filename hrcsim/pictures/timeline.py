@@ -131,10 +131,17 @@ def beliefs(trajectories: pd.DataFrame, episode, path) -> None:
     ax2 = ax.twinx()
     ax2.step(t, trajectories.cum_assigned_to_human, where="post", color="gray", ls=":", label="assigned to human")
     ax2.set_ylabel("subtasks assigned to the human")
+    title = f"true p_follow {episode.p_follow}, p_error {episode.p_error}"
+    t_drift = float(getattr(episode, "t_drift", np.nan))
+    if np.isfinite(t_drift):  # human.drift: the true values change here
+        after = ", ".join(f"{k} {v:g}" for k, v in (("p_follow", episode.p_follow_after),
+                                                    ("p_error", episode.p_error_after)) if np.isfinite(v))
+        ax.axvline(t_drift, color="crimson", lw=1, ls="--", label=f"drift at {t_drift:.0f} s: {after}")
+        title += f"; from {t_drift:.0f} s {after}"
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="upper left")
-    ax.set_title(f"true p_follow {episode.p_follow}, p_error {episode.p_error}", fontsize=9)
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

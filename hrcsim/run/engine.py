@@ -108,7 +108,7 @@ class Engine:
             h_own=jnp.bool_(False),
             p_follow=ep.human.p_follow.astype(jnp.float32),
             p_error=ep.human.p_error.astype(jnp.float32),
-            drifted=jnp.bool_(False),
+            t_drift=INF,
             r_phase=jnp.int32(R_WAIT_FIRST if self.waits_first else R_NEEDS_PLAN),
             r_act=z,
             r_spot=jnp.int32(-1),
@@ -167,7 +167,7 @@ class Engine:
         key, k_choice, k_dur = jax.random.split(s.key, 3)
         hp = ep.human
         frac = (s.spot_state == task.PLACED_CORRECT).mean()
-        drift_now = ~s.drifted & (frac >= hp.drift_at)
+        drift_now = jnp.isinf(s.t_drift) & (frac >= hp.drift_at)
         p_follow = jnp.where(drift_now, hp.p_follow_after, s.p_follow)
         p_error = jnp.where(drift_now, hp.p_error_after, s.p_error)
 
@@ -233,7 +233,7 @@ class Engine:
             h_waiting=none,
             p_follow=p_follow,
             p_error=p_error,
-            drifted=s.drifted | drift_now,
+            t_drift=jnp.where(drift_now, s.t, s.t_drift),
             r_phase=jnp.where(wake, R_NEEDS_PLAN, s.r_phase),
             belief=belief,
             n=n,

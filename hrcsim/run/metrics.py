@@ -30,6 +30,7 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
     cells = [table.cells[c] for c in table.cell[rows]]
     status = np.asarray(final.status)[keep]
     t_end = np.asarray(final.t, float)[keep]
+    t_drift = np.asarray(final.t_drift, float)[keep]
     wrong_p = np.asarray(n.wrong_placements)[keep]
     wrong_a = np.asarray(n.wrong_assignments)[keep]
     est = estimator.make_params(cfg.estimator)
@@ -47,6 +48,11 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
         "p_error": [c.p_error for c in cells],
         "speed": [c.speed for c in cells],
         "p_assign": [np.nan if c.p_assign is None else c.p_assign for c in cells],
+        # human.drift: when (fraction of spots placed correctly) and to what; NaN: no drift
+        "drift_at": [np.nan if c.drift_at is None else c.drift_at for c in cells],
+        "p_follow_after": [np.nan if c.p_follow_after is None else c.p_follow_after for c in cells],
+        "p_error_after": [np.nan if c.p_error_after is None else c.p_error_after for c in cells],
+        "t_drift": np.where(np.isfinite(t_drift), t_drift, np.nan),
         "planner": [c.planner for c in cells],
         "pattern": cfg.scenario.pattern,
         "dynamics": cfg.dynamics.name,

@@ -45,3 +45,21 @@ def test_only_the_first_run_of_an_engine_at_a_batch_shape_reports_compilation():
     assert again.compile_s == 0.0 and again.stepping_s > 0
     other = simulate.simulate(_cfg("batch_size=2"), [cell], 2).timing  # a new batch shape compiles anew
     assert other.compile_s > 0
+
+
+def test_a_changing_human_is_recorded_with_when_and_to_what_it_changed():
+    """human.drift in the episode table: its fraction and values, and the time the change happened (NaN
+    columns for a constant human)."""
+    import numpy as np
+
+    cfg = compose_cfg("solver.processes=1", "human.p_follow=0.3", "human.drift.at_fraction=0.5",
+                      "human.drift.p_follow=0.9")
+    cells = [population.cell_from_config(cfg.human, cfg.planner)]
+    r = simulate.simulate(cfg, cells, 4)
+    ep = r.episodes
+    assert (ep.drift_at == 0.5).all() and (ep.p_follow_after == 0.9).all() and ep.p_error_after.isna().all()
+    assert ((ep.t_drift > 0) & (ep.t_drift < ep.t_end)).all()
+    plain = simulate.simulate(compose_cfg("solver.processes=1"), [population.cell_from_config(
+        compose_cfg().human, compose_cfg().planner)], 2).episodes
+    assert plain[["drift_at", "p_follow_after", "p_error_after", "t_drift"]].isna().all().all()
+    assert np.isnan(plain.t_drift).all()
