@@ -495,3 +495,22 @@ def test_the_report_folder_is_checked_and_locked_before_anything_is_written(tmp_
         output.release(root)
     p = report_cmd(f"out={tmp_path / 'rep'}")  # out= as for every other command
     assert p.returncode == 0 and (tmp_path / "rep" / "table3.md").exists(), p.stderr
+
+
+def test_a_sweep_off_the_paper_grid_points_to_its_summary_and_small_samples_are_flagged(tmp_path, capsys):
+    from hrcsim.app import report as app_report
+
+    rng = np.random.default_rng(0)
+    for pe in (0.2, 0.5):  # not the paper's levels, 5 episodes a cell
+        fake_cell(tmp_path, f"pf0.6_pe{pe}_adaptive", "adaptive", 0.6, pe, rng, n=5)
+    app_report.run_report(str(tmp_path), None, False)
+    out = capsys.readouterr().out
+    assert "Not testable" not in out and f"planner tests: {tmp_path / 'cells.md'}" in out
+    assert "none is testable on these cells" in out
+    assert "Small sample: 5 episodes in the smallest cell" in out
+    assert "Small sample: 5 episodes" in (tmp_path / "findings.md").read_text()
+    big = tmp_path / "big"
+    fake_cell(big, "pf0.3_pe0.1_adaptive", "adaptive", 0.3, 0.1, rng, n=40)
+    app_report.run_report(str(big), None, False)
+    out = capsys.readouterr().out
+    assert "Small sample" not in out and "Small sample" not in (big / "findings.md").read_text()

@@ -16,7 +16,7 @@ from hrcsim import tables
 from hrcsim.paper.report import figures as figs
 from hrcsim.paper.report.collect import (Collection, Group, collect, sub_collection, table_cells, world_block,
                                          world_options, world_sentence)
-from hrcsim.paper.report.common import GROUP_DIR, METRIC_SHORT, ReportError, n_note, verdict
+from hrcsim.paper.report.common import GROUP_DIR, METRIC_SHORT, ReportError, n_note, small_n_note, verdict
 from hrcsim.paper.report.findings import FINDING_SHORT, findings, findings_markdown
 from hrcsim.paper.report.match import PAPER_N, MATCH_NOTE, match_counts, paper_match, paper_match_markdown
 from hrcsim.paper.report.ratio import ratio_view
@@ -32,9 +32,10 @@ N_REASONS = 5  # folders left out named in the error of a folder with no finishe
 def _head(col: Collection, g: Group | None = None) -> str:
     """The line under each title: episodes per cell, cells, folder, group and sweep wall time."""
     wall = (col.sweep or {}).get("wall_s")
+    small = small_n_note(col.cells)
     return (f"{n_note(col.cells)} (paper: {PAPER_N}). {len(col.cells)} cells from `{col.root}`"
             + (f", group `{g.label}`" if g is not None and g.label else "")
-            + (f"; sweep wall time {wall} s" if wall is not None else "") + ".")
+            + (f"; sweep wall time {wall} s" if wall is not None else "") + "." + (f" **{small}**" if small else ""))
 
 
 def report_group(col: Collection, g: Group, out: Path, figures: bool = True) -> dict:

@@ -70,6 +70,20 @@ def verdict(ok) -> str:
     return {True: "**Reproduced**", False: "**Not reproduced**", None: "**Not testable**"}[ok]
 
 
+# Below this many episodes per cell the t intervals of counts lean on a normality they do not have, and a
+# finding's verdict can flip with a handful of episodes: every report header and verdict says so.
+SMALL_N = 30
+
+
+def small_n_note(cells) -> str:
+    """The caveat of a report whose smallest cell has fewer than ``SMALL_N`` episodes, else ''."""
+    n = min((len(c.episodes) for c in cells), default=0)
+    if n >= SMALL_N:
+        return ""
+    return (f"Small sample: {n} episodes in the smallest cell (fewer than {SMALL_N}), so the intervals are rough "
+            "and a verdict may not repeat; run more humans (n_humans) before reading them.")
+
+
 def n_note(cells) -> str:
     """The episodes per cell, as "N = 20 per cell" or "N = 10..20 per cell"."""
     ns = sorted({len(c.episodes) for c in cells})
