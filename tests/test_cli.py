@@ -35,7 +35,7 @@ def test_run_writes_parquet_and_prints_summary(tmp_path):
     first = p.stdout
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.4", "planner=adaptive", "n_humans=3", "seed=0",
                f"out={out}", "quiet=true", "solver.processes=1", "dynamics=event")
-    assert p.returncode == 0 and "skipped; its numbers:" in p.stdout, p.stderr
+    assert p.returncode == 0 and "skipped; its numbers (run " in p.stdout, p.stderr
     row = next(line for line in first.splitlines() if line.strip().startswith("n_human_errors"))
     assert row in p.stdout
 

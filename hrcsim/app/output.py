@@ -11,7 +11,9 @@ The rules (docs/study.md, "Output folders"), for ``hrcsim run``, ``study``, ``re
   for the whole command; the holder writes its pid, host, command and start time into the
   side file ``.hrcsim-lock.json``. A second command on the same folder is refused at once,
   naming the holder. A sweep locks its sweep folder and each cell its own cell folder, so the
-  cells a sweep runs never wait on the sweep's lock.
+  cells a sweep runs never wait on the sweep's lock; a folder inside one that another command
+  holds is refused too (a run into a cell that a running sweep has not reached yet), except for
+  that sweep's own jobs (``HRCSIM_SWEEP_FOLDER``, set for them through Hydra's ``env_set``).
 * **Nothing replaced silently.** A folder that holds the finished results of another config
   (a cell's ``manifest.json``, or ``hrcsim-output.json``, the record ``study``, ``render`` and
   ``replay`` write last) is refused, saying what differs and which files would be replaced,
@@ -56,6 +58,9 @@ OWN_FILES = (LOCK_NAME, HOLDER_NAME)
 # Set (through hydra.job.env_set) in the jobs of a multirun whose folder was refused at start:
 # ``KEY=FOLDER``; each job refuses too, without writing.
 REFUSED_ENV = "HRCSIM_OUTPUT_REFUSED"
+# Set (through hydra.job.env_set) in the jobs of a sweep: the sweep folder its process holds, inside which
+# the job may lock its cell's folder.
+SWEEP_ENV = "HRCSIM_SWEEP_FOLDER"
 RECORD_DROP = ("overwrite",)  # keys of a replay's arguments that do not change what it writes
 OWN_SECTIONS = {"render": ("render",), "study": ("study",)}  # what only that command reads: in its record's hash
 LIST_FILES = 6  # files named in a message before "and N more"
@@ -166,11 +171,34 @@ def _busy(folder: Path, label: str) -> OutputError:
                        "to end, or choose another folder; nothing was written")
 
 
+def _held_above(p: Path, label: str) -> None:
+    """Refuse ``p`` when a folder above it is locked by another process (a sweep writing its cells), unless
+    this process is a job of that sweep (``SWEEP_ENV``, set for the jobs through Hydra's ``env_set``)."""
+    from filelock import FileLock, Timeout
+
+    mine = os.environ.get(SWEEP_ENV)
+    for a in p.parents:
+        if not (a / LOCK_NAME).is_file() or a in _HELD or str(a) == mine:
+            continue
+        probe = FileLock(str(a / LOCK_NAME))
+        try:
+            probe.acquire(timeout=0)
+        except Timeout:
+            raise _busy(a, f"{label} lies in {a}, which") from None
+        except OSError:
+            continue
+        probe.release()
+
+
 def acquire(folder, label: str) -> Path:
-    """Check ``folder`` is writable and take its lock (re-entrant in this process); its resolved path."""
+    """Check ``folder`` is writable and take its lock (re-entrant in this process); its resolved path.
+
+    A folder inside one that another command holds (a cell of a running sweep) is refused too."""
     from filelock import FileLock, Timeout
 
     p = check_writable(folder, label)
+    if p not in _HELD:
+        _held_above(p, label)
     held = _HELD.get(p)
     if held is not None:
         held.count += 1
@@ -567,10 +595,14 @@ class HydraOutput:
             self._refuse(config, multirun, dir_key, label, exc)
             return
         _REFUSED.pop("run", None)
+        updates = {}
         if out and dir_key not in user:  # Hydra's folder is out= itself; the user named none of Hydra's
             updates = {dir_key: self.folder}
             if "hydra.output_subdir" not in user:
                 updates["hydra.output_subdir"] = None  # the manifest or record holds the config
+        if multirun:  # the jobs (in a launcher's processes too) may lock their folders inside this one
+            updates[f"++hydra.job.env_set.{SWEEP_ENV}"] = self.folder
+        if updates:
             _hydra_set(config, updates, as_overrides=multirun)
 
     def _refuse(self, config, multirun: bool, dir_key: str, label: str, exc: UserError) -> None:

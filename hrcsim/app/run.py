@@ -132,8 +132,8 @@ def claimed(cfg, command: str):
 def _run_cell(obj, cfg_dict, out: Path, claim) -> None:
     verdict = manifest.verify(out, manifest.config_hash(cfg_dict))
     if verdict.ok:
-        print(f"hrcsim run: {out} is complete (manifest verified, {verdict.manifest.get('created')}), skipped; "
-              "its numbers:")
+        print(f"hrcsim run: {out} is complete (manifest verified), skipped; its numbers "
+              f"(run {verdict.manifest.get('created')}):")
         for line in summary_lines(pd.read_parquet(out / "episodes.parquet")):
             print(line)
         return

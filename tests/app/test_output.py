@@ -128,6 +128,39 @@ def test_a_held_folder_is_refused_before_jax_is_imported(tmp_path):
         output.release(out)
 
 
+def test_a_cell_inside_a_folder_another_command_holds_is_refused(tmp_path):
+    """A run into a cell of a running sweep (one the sweep has not reached yet) is refused; the sweep's own
+    jobs, in its process or in a launcher's (``SWEEP_ENV``), may lock their cells."""
+    import subprocess
+    import sys
+
+    from hrcsim.app import output
+
+    root = tmp_path / "sweep"
+    output.acquire(root, "the sweep")
+    try:
+        p = subprocess.run([sys.executable, "-m", "hrcsim.cli", "run", *FAST, f"out={root / 'cell'}"],
+                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert p.returncode == 2 and f"lies in {root.resolve()}, which is in use by another hrcsim" in p.stderr, p.stderr
+        assert not (root / "cell").exists() or not any((root / "cell").iterdir())
+        output.release(output.acquire(root / "mine", "a cell of this process"))  # this process's own
+    finally:
+        output.release(root)
+    env = {**os.environ, output.SWEEP_ENV: str(root.resolve())}
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from hrcsim.app import output; "
+                               f"output.acquire({str(root)!r}, 'x'); print('held', flush=True); time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        code = ("import os; from hrcsim.app import output; "
+                f"output.release(output.acquire({str(root / 'job')!r}, 'a job'))")
+        assert subprocess.run([sys.executable, "-c", code], env=env, timeout=60).returncode == 0  # a job of it
+        assert subprocess.run([sys.executable, "-c", code], timeout=60, capture_output=True).returncode != 0
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def test_the_lock_is_reentrant_in_a_process_and_released_with_its_last_hold(tmp_path):
     from hrcsim.app import output
 
