@@ -39,6 +39,19 @@ HYDRA_KEYS = frozenset({"hydra.verbose"})  # hydra.* values allowed besides the 
 REFUSED_OPTIONS = ("--config-dir", "-cd", "--config-path", "-cp", "--config-name", "-cn", "--experimental-rerun")
 
 
+# One override of each kind that needs --trust (the reference page docs/inputs.md lists them with why).
+EXAMPLES = (
+    "+hydra.callbacks.x._target_=builtins.open", "hydra.launcher._target_=os.system",
+    "+hydra.launcher.setup=[touch /tmp/x]", "+hydra.launcher.ray.init.runtime_env={pip:[pkg]}",
+    "hydra.searchpath=[file:///tmp/conf]", "hydra.run.dir=/tmp/elsewhere", "hydra.sweep.dir=/tmp/elsewhere",
+    "hydra.output_subdir=/tmp/x", "+hydra.job.env_set.LD_PRELOAD=/tmp/x.so", "hydra.job.chdir=true",
+    "human.p_follow=${oc.env:HOME}", "+human._target_=builtins.exec",
+)
+# And of each kind allowed without it.
+ALLOWED_EXAMPLES = ("human.p_error=0.4", "planner=nonadaptive_e0", "hydra/launcher=local", "hydra.launcher.n_jobs=2",
+                    "hydra.launcher.ray.init.address=HOST:6379", "hydra.verbose=true", "seed=0,1")
+
+
 class UntrustedError(UserError):
     """An override or option that would run code, read the environment or write outside ``out=``."""
 

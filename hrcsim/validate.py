@@ -117,6 +117,7 @@ def _load_patterns(path: str) -> dict | str:
 
 @rule("scenario.name", "scenario.pattern", "scenario.patterns_file")
 def _pattern_known(c):
+    """The pattern is one of the patterns file's (sim2022 has its own fixed pattern)."""
     s = c.scenario
     patterns = _load_patterns(s.patterns_file)
     if isinstance(patterns, str):
@@ -131,6 +132,7 @@ def _pattern_known(c):
 @rule("scenario.name", "scenario.pattern", "scenario.patterns_file", "scenario.human_stock",
       "scenario.robot_stock", "scenario.shared_stock", "scenario.sim2022.colors")
 def _stocks_cover_pattern(c):
+    """The stocks hold enough blocks of every colour for the pattern."""
     s = c.scenario
     if s.name == "sim2022":
         cols = [col for ws in s.sim2022.colors for col in ws]
@@ -151,6 +153,7 @@ def _stocks_cover_pattern(c):
 
 @rule("scenario.name", "scenario.robot_table", "robot.durations", "robot.measured_s")
 def _measured_times_cover_tables(c):
+    """robot.durations=measured has a time for every robot table."""
     if c.scenario.name != "kitting" or c.robot.durations != "measured":
         return
     missing = sorted(set(c.scenario.robot_table.values()) - set(c.robot.measured_s))
@@ -161,12 +164,14 @@ def _measured_times_cover_tables(c):
 
 @rule("robot.plan_time_s", "dynamics.name")
 def _plan_time_event_only(c):
+    """Planning time counts as simulated time under dynamics=event only."""
     if c.robot.plan_time_s and c.dynamics.name == "mjx":
         yield f"robot.plan_time_s={c.robot.plan_time_s!r}: allowed with dynamics=mjx: 0 (planning time is event-only)"
 
 
 @rule("population.think_time", "dynamics.name")
 def _think_time_event_only(c):
+    """The human's think time exists under dynamics=event only."""
     if c.population.think_time and c.dynamics.name == "mjx":
         yield (f"population.think_time={c.population.think_time!r}: allowed with dynamics=mjx: false "
                "(the human's think time is event-only)")
@@ -174,6 +179,7 @@ def _think_time_event_only(c):
 
 @rule("population.held_out_folds", "population.kind")
 def _held_out_study_only(c):
+    """Held-out folds are of the real participants: population=study only."""
     if c.population.held_out_folds is not None and c.population.kind != "study":
         yield (f"population.held_out_folds={c.population.held_out_folds!r}: allowed with population.kind="
                f"{c.population.kind!r}: null (held-out folds are of the real study's participants; population=study)")
@@ -181,6 +187,7 @@ def _held_out_study_only(c):
 
 @rule("solver.allocation", "planner.startable_ties")
 def _classes_need_a_tie_rule(c):
+    """solver.allocation=classes needs an explicit planner.startable_ties."""
     if c.solver.allocation == "classes" and c.planner.startable_ties == "solver":
         yield ("solver.allocation='classes': allowed with planner.startable_ties='solver': no; set "
                "planner.startable_ties to robot or human (the class model has no search order among tied "
@@ -190,6 +197,7 @@ def _classes_need_a_tie_rule(c):
 
 @rule("dynamics.kinematics", "dynamics.name")
 def _mjx_room_only(c):
+    """dynamics=mjx steps the room: dynamics.kinematics=room."""
     kin = c.dynamics.kinematics
     if kin != "room" and c.dynamics.name == "mjx":
         yield f"dynamics.kinematics={kin!r}: allowed with dynamics=mjx: ['room'] (the MJX room steps its agents)"
@@ -227,6 +235,7 @@ def _planner_is_what_its_name_says(c):
 
 @rule("human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error")
 def _drift_needs_a_time(c):
+    """A drift target needs a drift time (human.drift.at_fraction)."""
     d = c.human.drift
     if d.at_fraction is None:
         for k in ("p_follow", "p_error"):
@@ -237,6 +246,7 @@ def _drift_needs_a_time(c):
 
 @rule("human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error")
 def _drift_needs_a_target(c):
+    """A drift time needs a drift target (human.drift.p_follow and/or p_error)."""
     d = c.human.drift
     if d.at_fraction is not None and d.p_follow is None and d.p_error is None:
         yield (f"human.drift.at_fraction={d.at_fraction!r}: a change with nothing to change to; give "
@@ -263,6 +273,7 @@ def _one_action_fits_an_episode(c):
 
 @rule("population.kind", "population.patterns", "scenario.patterns_file")
 def _study_patterns_known(c):
+    """population=study simulates patterns of the patterns file."""
     if c.population.kind != "study":
         return  # kind=cell never reads population.patterns
     patterns = _load_patterns(c.scenario.patterns_file)

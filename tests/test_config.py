@@ -134,3 +134,13 @@ def test_errors_are_reported_together_and_rules_skip_refused_keys():
     assert any(m.startswith("scenario.human_stock=-1") for m in msgs)
     assert any(m.startswith("human.p_follow=nan") for m in msgs)
     assert not any("cannot be completed" in m for m in msgs)  # the stock rule did not run on a refused stock
+
+
+def test_docs_inputs_page_is_generated_from_the_code():
+    """docs/inputs.md (refused, degraded, accepted) is the code's; regenerate it with ``python -m hrcsim.app.configs``."""
+    assert (REPO / "docs" / "inputs.md").read_text() == configs.inputs_markdown()
+
+
+def test_every_rule_across_keys_says_what_it_refuses():
+    for keys, fn in validate.RULES:
+        assert fn.__doc__ and fn.__doc__.strip(), f"{fn.__name__}: no docstring for docs/inputs.md"

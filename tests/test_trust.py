@@ -123,3 +123,9 @@ def test_options_that_read_configs_from_elsewhere_are_refused(tmp_path, option):
     p = hrcsim("run", *option, "n_humans=1", "dynamics=event", cwd=tmp_path)
     assert p.returncode == 2 and f"{option[0].split('=')[0]} is refused" in p.stderr, p.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_the_documented_examples_are_what_the_rules_do():
+    """docs/inputs.md lists trust.EXAMPLES as refused and trust.ALLOWED_EXAMPLES as accepted."""
+    assert all(trust.why_refused(o) for o in trust.EXAMPLES)
+    assert not any(trust.why_refused(o) for o in trust.ALLOWED_EXAMPLES)

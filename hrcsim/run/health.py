@@ -44,6 +44,18 @@ DEGRADED_FORMAT = manifest.FORMAT + manifest.DEGRADED_SUFFIX  # the format of a 
 SHARE_KEY = "solver.max_fallback_share"
 
 
+# What degrades a run (its results are written, marked, left out of reports, exit 2), with the key that
+# moves the limit; docs/inputs.md lists them.
+CONDITIONS = (
+    ("decisions that got the greedy fallback plan, above the allowed share", SHARE_KEY),
+    ("plans cut short by the wall-clock backstop, any", "solver.time_limit_s"),
+    ("episodes still running at the round cap, any", "episode.max_events"),
+    ("episodes that did not complete the task (timeout, stuck), above the allowed share",
+     "episode.max_unfinished_share"),
+    ("episodes in a status that is not final, any", "-"),
+)
+
+
 class DegradedRun(UserError):
     """A run that finished and wrote its results, but degraded (fallback plans past the allowed share,
     wall-clock-limited plans, episodes that did not end)."""
