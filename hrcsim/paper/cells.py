@@ -25,6 +25,11 @@ PAPER_ASSIGNED = {
     (0.9, 0.1): (9.86, 9.93, 9.86), (0.9, 0.4): (9.6, 9.93, 10.0), (0.9, 0.8): (10.13, 10.53, 10.67),
 }
 PAPER_PLANNER_ORDER = ("nonadaptive_e0", "nonadaptive_e035", "adaptive")
+# The paper prints each adaptive mean in both halves of its tables (the same runs); one of them twice
+# differently: Table IV, adaptive, P_follow 0.9, P_error 0.1 reads 9.86 in the alpha_e = 0 half and 8.86 in
+# the alpha_e = 0.35 half. PAPER_ASSIGNED takes the first (equal to the non-adaptive mean beside it); every
+# paper count is also given with the other ({metric: {(planner, P_follow, P_error): other value}}).
+PAPER_OTHER_READING = {"n_assigned_to_human": {("adaptive", 0.9, 0.1): 8.86}}
 
 
 def cells(study_cfg, planner_cfgs: dict, human_cfg) -> list[population.Cell]:

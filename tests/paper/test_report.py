@@ -514,3 +514,17 @@ def test_a_sweep_off_the_paper_grid_points_to_its_summary_and_small_samples_are_
     app_report.run_report(str(big), None, False)
     out = capsys.readouterr().out
     assert "Small sample" not in out and "Small sample" not in (big / "findings.md").read_text()
+
+
+def test_the_paper_mean_printed_twice_is_counted_both_ways(tmp_path):
+    """Table IV's adaptive (0.9, 0.1) mean reads 9.86 in one half of the paper and 8.86 in the other."""
+    rng = np.random.default_rng(0)
+    fake_cell(tmp_path, "pf0.9_pe0.1_adaptive", "adaptive", 0.9, 0.1, rng,
+              assigned=np.array([8.8, 8.9] * (N // 2)))
+    report.build(tmp_path, figures=False)
+    m = pd.read_csv(tmp_path / "paper_match.csv")
+    assert m.loc[0, "assigned_paper"] == 9.86 and not m.loc[0, "assigned_inside"]
+    text = (tmp_path / "paper_match.md").read_text()
+    n_in = int(m.loc[0, "errors_inside"]) if not pd.isna(m.loc[0, "errors_inside"]) else 0
+    assert f"{n_in + 1} of 2 reading adaptive assigned at (0.9, 0.1): 9.86 here, 8.86 in the paper's other half" in text
+    assert "twice, as 9.86 and as 8.86" in (tmp_path / "table4.md").read_text()

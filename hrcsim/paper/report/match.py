@@ -95,12 +95,36 @@ def match_counts(match: pd.DataFrame) -> dict:
     return out
 
 
+def other_reading(match: pd.DataFrame) -> tuple[int, list[str]] | None:
+    """The total count with the paper's other printed value where it prints one mean twice
+    (``study.PAPER_OTHER_READING``), and those readings; None when no such cell is here."""
+    if not len(match):
+        return None
+    total, readings = match_counts(match)["total"][0], []
+    for metric, alts in study.PAPER_OTHER_READING.items():
+        short = METRIC_SHORT[metric]
+        for (planner, pf, pe), alt in alts.items():
+            rows = match[(match.planner == planner) & np.isclose(match.p_follow, pf) & np.isclose(match.p_error, pe)]
+            for _, r in rows.iterrows():
+                now, then = r[f"{short}_inside"], _inside(alt, r[f"{short}_lo15"], r[f"{short}_hi15"])
+                if now is None or pd.isna(now) or then is None:
+                    continue
+                total += int(then) - int(bool(now))
+                readings.append(f"{PLANNER_LABEL.get(planner, planner)} {short} at ({pf:g}, {pe:g}): "
+                                f"{r[f'{short}_paper']:g} here, {alt:g} in the paper's other half")
+    return (total, readings) if readings else None
+
+
 def match_summary(match: pd.DataFrame) -> str:
-    """The sentence of the counts: how many of the paper's means are inside, of how many compared."""
+    """The sentence of the counts: how many of the paper's means are inside, of how many compared (and with
+    the paper's other printed value of a mean it prints twice)."""
     c = match_counts(match)
     n_paper = len(PAPER) * len(PAPER["n_human_errors"]) * len(study.PAPER_PLANNER_ORDER)
     s = (f"{c['total'][0]} of {c['total'][1]} paper means inside our 15-run 95% interval "
          f"(errors {c['errors'][0]} of {c['errors'][1]}, assigned {c['assigned'][0]} of {c['assigned'][1]})")
+    other = other_reading(match)
+    if other is not None:
+        s += f"; {other[0]} of {c['total'][1]} reading {'; '.join(other[1])}"
     if c["total"][1] < n_paper:
         s += f"; {n_paper - c['total'][1]} of the paper's {n_paper} means have no cell here"
     return s + "."

@@ -14,6 +14,7 @@ from __future__ import annotations
 import pandas as pd
 
 from hrcsim import stats, tables
+from hrcsim.paper import cells as study
 from hrcsim.paper.report.collect import RATIO_KEY, Collection, group_config
 from hrcsim.paper.report.common import (ADAPTIVE, ALPHA, METRIC_SHORT, NONADAPTIVE, PE_LEVELS, PF_LEVELS,
                                         PLANNER_LABEL, PLANNERS, fmt, fmt_interval, fmt_p, levels)
@@ -142,6 +143,11 @@ def table_markdown(cells: dict, pooled: dict, metric: str, title: str, n_note: s
              f"(one-way ANOVA, p < {ALPHA}, the paper's test) and `†` when it still does after "
              "Holm's correction over the table's comparisons; `*` in a paper column is the paper's mark.", "",
              MATCH_NOTE, ""]
+    for (planner, pf, pe), alt in study.PAPER_OTHER_READING.get(metric, {}).items():
+        pv = paper_value(metric, planner, pf, pe)
+        lines += [f"The paper prints the {PLANNER_LABEL.get(planner, planner)} mean at P_follow {pf:g}, P_error "
+                  f"{pe:g} twice, as {pv:g} and as {alt:g} (the two halves of its table, the same runs); this "
+                  f"table shows {pv:g}, and paper_match.md gives the count with {alt:g} too.", ""]
     columns = ["P_follow", "P_error"] + [c for p in planners for c in (PLANNER_LABEL.get(p, p), "paper", "15 runs")]
     lines.append(tables.markdown(pd.DataFrame(body, columns=columns)))
     lines += ["", f"## Tests: each non-adaptive planner against the adaptive one ({metric})", ""]
