@@ -406,7 +406,7 @@ PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
 KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
-FIXED_ALLOCATION = ("spec", "reference")
+FIXED_ALLOCATION = ("spec", "reference", "reference_pe")
 FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 STARTABLE_TIES = ("solver", "robot", "human")
 ALLOCATIONS = ("items", "classes")
@@ -650,7 +650,9 @@ class PlannerConfig:
     )
     fixed_allocation: str = param(
         "spec", OneOf(FIXED_ALLOCATION), "the allocation of a non-adaptive planner: spec = SPEC §6's costs with the "
-        "fixed p_f, p_e; reference = the 2022 code's non-adaptive block (t_h; t_r (1 + x_human); no error term)",
+        "fixed p_f, p_e; reference = the 2022 code's non-adaptive block (t_h; t_r (1 + x_human); its error term "
+        "times a literal 0, so nonadaptive_e0 and nonadaptive_e035 plan alike); reference_pe = that block with "
+        "its error term p_e c_e at the planner's fixed p_e (0 or 0.35, as the paper describes the two planners)",
     )
 
 

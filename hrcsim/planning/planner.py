@@ -108,7 +108,7 @@ class Decision:
 KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
-FIXED_ALLOCATION = ("spec", "reference")
+FIXED_ALLOCATION = ("spec", "reference", "reference_pe")
 FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 # planner.startable_ties: among allocations equal in z and human time, who gets the spots the robot could
 # start now: left to the search (solver), or the robot (the human gets later spots), or the human.
@@ -131,7 +131,8 @@ class Rules:
     assigned to the human (cv: c_v; tr_pf: t_r * p_f). ``correction_load``:
     pending corrections add to the robot's load in the allocation.
     ``reference_fixed``: a non-adaptive decision's allocation is the 2022 code's
-    non-adaptive block (human t_h, robot t_r (1 + x_human), no p_e term).
+    non-adaptive block (human t_h, robot t_r (1 + x_human)), its error term multiplied by the
+    literal 0 of that block, or with ``reference_error`` by the planner's fixed p_e.
     ``first_action``: the tie-break among makespan-optimal schedules for the
     robot's first action (``first_action_ties``). ``startable_ties``: the
     tie-break among allocations of equal z and human time for the spots in U
@@ -146,6 +147,7 @@ class Rules:
     assign_lag_s: float = 0.0
     release_on_selection: bool = False
     reference_fixed: bool = False
+    reference_error: bool = False
     first_action: str = "shortest"
     startable_ties: str = "solver"
 
@@ -153,7 +155,7 @@ class Rules:
         return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
                 f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
                 f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}"
-                f"{int(self.reference_fixed)}{FIRST_ACTION.index(self.first_action)}"
+                f"{int(self.reference_fixed)}{int(self.reference_error)}{FIRST_ACTION.index(self.first_action)}"
                 f"{STARTABLE_TIES.index(self.startable_ties)}").encode()
 
 
@@ -399,9 +401,11 @@ def allocation_costs(inst: Instance, scale: int) -> tuple[np.ndarray, np.ndarray
     """
     x_robot = (inst.state == task.ASSIGNED_ROBOT_CORRECT).astype(float)
     x_human = (inst.state == task.ASSIGNED_HUMAN).astype(float)
-    if inst.rules.reference_fixed:  # the 2022 code's non-adaptive block: t_h; t_r (1 + x_human); no error term
+    if inst.rules.reference_fixed:  # the 2022 code's non-adaptive block: t_h; t_r (1 + x_human) (+ p_e c_e)
         ch = inst.dh.astype(float)
         cr = inst.dr * (1.0 + x_human)
+        if inst.rules.reference_error:  # the error term with the planner's belief, not the block's literal 0
+            cr = np.rint(cr + scale * inst.p_e * inst.c_e)
         load = int(inst.dr[inst.corr].sum()) if inst.rules.correction_load else 0
         return ch.astype(np.int64), cr.astype(np.int64), load
     ch = np.rint(inst.dh * inst.p_f + scale * (inst.c_f * (1.0 - inst.p_f) + inst.c_v * x_robot))

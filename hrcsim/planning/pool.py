@@ -197,7 +197,8 @@ class DecisionPool:
         self.rules = planner_mod.rules_from_config(planner_cfg, bool(getattr(scenario, "release_on_selection", False)))
         # The rules of a non-adaptive episode's decisions (the view says which episodes are).
         fixed = str(getattr(planner_cfg, "fixed_allocation", "spec"))
-        self.fixed_rules = replace(self.rules, reference_fixed=fixed == "reference")
+        self.fixed_rules = replace(self.rules, reference_fixed=fixed in ("reference", "reference_pe"),
+                                   reference_error=fixed == "reference_pe")
 
     def decision(self, view, i: int, p_f: float, p_e: float) -> planner_mod.Decision:
         busy = np.zeros(task.N_SPOTS, np.int32)

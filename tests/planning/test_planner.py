@@ -868,3 +868,23 @@ def test_reference_fixed_allocation_ignores_the_error_belief(scen):
     ch_s, cr_s, _ = P.allocation_costs(P.prepare(spec, SCALE), SCALE)
     assert ch_s[1] > ch[1] and (cr_s[2:] > cr[2:]).all()  # switching and error terms are SPEC's
     assert P.cache_key(d, SCALE) != P.cache_key(spec, SCALE)
+
+
+def test_the_two_non_adaptive_planners_differ_where_the_error_term_matters(scen):
+    """fixed_allocation=reference_pe: the 2022 block with the planner's fixed p_e in its error term, so
+    nonadaptive_e035 (p_e 0.35) gives the robot fewer spots than nonadaptive_e0 (p_e 0) on a decision where
+    the allocation is a balance; under reference (the block's literal 0) they plan alike."""
+    t_h, t_r = scen.human_spot_time(1.2), scen.robot_spot_plan()
+    c_f, c_v, c_e = P.costs(PlannerConfig(), t_h.max(), t_r.max())
+    base = P.Decision(state=np.full(task.N_SPOTS, task.INITIAL), busy=np.zeros(task.N_SPOTS, dtype=int),
+                      human_remaining=0.0, t_h=t_h, t_r=t_r, robot_can=np.ones(task.N_SPOTS, bool),
+                      human_can=np.ones(task.N_SPOTS, bool), p_f=1.0, p_e=0.0, c_f=c_f, c_v=c_v, c_e=c_e)
+
+    def robot_spots(fixed: str, p_e: float) -> int:
+        rules = P.Rules(reference_fixed=True, reference_error=fixed == "reference_pe")
+        return int((P.allocate(dataclasses.replace(base, p_e=p_e, rules=rules), SCALE) == P.Q_ROBOT).sum())
+
+    assert robot_spots("reference_pe", 0.0) > robot_spots("reference_pe", 0.35) >= 1  # it keeps one startable
+    assert robot_spots("reference", 0.0) == robot_spots("reference", 0.35) == robot_spots("reference_pe", 0.0)
+    d0 = dataclasses.replace(base, rules=P.Rules(reference_fixed=True, reference_error=True))
+    assert P.cache_key(d0, SCALE) != P.cache_key(dataclasses.replace(d0, rules=P.Rules(reference_fixed=True)), SCALE)

@@ -33,5 +33,6 @@ dynamics:
 planner:
   robot_switch: tr_pf
   correction_load: false
-  # The non-adaptive planners: the 2022 code's only non-adaptive allocation (docs/model.md).
-  fixed_allocation: reference
+  # The non-adaptive planners: the 2022 code's only non-adaptive allocation, with the error term at the
+  # planner's fixed p_e (0 or 0.35) as the paper describes them; reference: the block's literal 0 (docs/model.md).
+  fixed_allocation: reference_pe
