@@ -63,7 +63,7 @@ def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
     for name, adaptive in (("pf0.3_pe0.8_adaptive", True), ("pf0.3_pe0.8_nonadaptive_e0", False)):
         planner = json.loads((out / name / "manifest.json").read_text())["config"]["planner"]
         assert planner["cf_factor"] == 20 and planner["adaptive"] is adaptive
-        assert planner["robot_switch"] == "tr_pf" and planner["fixed_allocation"] == "reference"  # sim2022's
+        assert planner["robot_switch"] == "tr_pf" and planner["fixed_allocation"] == "reference_pe"  # sim2022's
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.8", "planner=nonadaptive_e0", *keys, *FAST,
                f"out={out / 'pf0.3_pe0.8_nonadaptive_e0'}")
     assert p.returncode == 0 and "skipped" in p.stdout, p.stdout + p.stderr  # the same config, the same hash

@@ -178,9 +178,9 @@ def test_pools_of_a_process_share_their_worker_processes():
 
 
 def test_non_adaptive_episodes_get_the_fixed_allocation_rule():
-    """planner.fixed_allocation=reference (sim2022): with no error term, the two non-adaptive planners
-    plan alike and their episodes are the same; under SPEC's costs p_e = 0.35 changes them. An
-    adaptive episode of the same batch keeps the world's rules."""
+    """planner.fixed_allocation=reference: with no error term, the two non-adaptive planners plan alike and
+    their episodes are the same; under SPEC's costs, and under reference_pe (the sim2022 default), p_e = 0.35
+    changes them. An adaptive episode of the same batch keeps the world's rules."""
     from hrcsim.run import population, simulate
 
     def episodes(fixed):
@@ -198,6 +198,8 @@ def test_non_adaptive_episodes_get_the_fixed_allocation_rule():
     s0, s035, s_adaptive = episodes("spec")
     assert not s0.equals(s035)
     assert adaptive.equals(s_adaptive)
+    p0, p035, p_adaptive = episodes("reference_pe")  # the block with the fixed p_e: e0 is the block itself
+    assert p0.equals(e0) and not p035.equals(e035) and p_adaptive.equals(adaptive)
 
 
 def test_plans_cut_short_by_the_wall_clock_never_reach_a_later_pool(monkeypatch):

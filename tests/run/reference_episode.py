@@ -277,9 +277,11 @@ def build_world(cfg) -> World:
     h = cfg.human
     rules = planner_mod.rules_from_config(cfg.planner, bool(sc.release_on_selection))
     rules_fixed = rules
-    if str(getattr(cfg.planner, "fixed_allocation", "spec")) == "reference":
-        # The 2022 code's non-adaptive allocation (SPEC §11.4: the paper's variants p_f = 1, fixed p_e).
-        rules_fixed = dataclasses.replace(rules, reference_fixed=True)
+    fixed = str(cfg.planner.fixed_allocation)
+    if fixed in ("reference", "reference_pe"):
+        # The 2022 code's non-adaptive allocation (SPEC §11.4: the paper's variants p_f = 1, fixed p_e), its
+        # error term a literal 0 or (reference_pe) the planner's fixed p_e.
+        rules_fixed = dataclasses.replace(rules, reference_fixed=True, reference_error=fixed == "reference_pe")
     return World(
         name=sc.world,
         colors=[int(c) for c in sc.colors],
