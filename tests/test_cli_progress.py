@@ -61,7 +61,8 @@ def test_run_in_a_pipe_is_quiet(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     assert "\r" not in p.stderr and not BAR.search(p.stderr), p.stderr  # short run, not a terminal: no bar
-    assert "compiling round functions" not in p.stdout + p.stderr
+    # the compile notice, once, on stderr: the one line a log gets before the bar's first minute
+    assert p.stderr.count("compiling round functions") == 1 and "compiling" not in p.stdout
     assert "makespan" in p.stdout  # the summary itself is there
 
 

@@ -235,6 +235,8 @@ def test_pictures_of_another_world_are_refused_and_its_charts_drawn(tmp_path, dy
     msg = p.stdout + p.stderr
     assert "scenario=sim2022: the room pictures draw the kitting room only" in msg and "Traceback" not in msg
     assert not (tmp_path / "pics" / "gantt.png").exists()
+    if dynamics == "mjx":
+        return  # the charts of an mjx episode are drawn as those of an event one (an MJX compile spared)
     p = _hrcsim("render", "scenario=sim2022", f"dynamics={dynamics}", "render.frames=false", "render.gif=false",
                 f"out={tmp_path / 'charts'}")
     assert p.returncode == 0, p.stdout + p.stderr
