@@ -142,8 +142,7 @@ def run_sweep(file: str, overrides: list[str], out: str | None = None, dry: bool
     root = root.resolve()
     done = {c.name for c in cells if manifest.verify(root / c.name, c.config_hash)}
     subdir = "${" + RESOLVER + ":" + ",".join(varying) + "}"
-    extra = [f"hydra.sweep.dir={hydra_value(str(root))}", f"hydra.sweep.subdir={subdir}",
-             f"++hydra.job.env_set.{output.SWEEP_ENV}={hydra_value(str(root))}"]  # its jobs may lock cells in root
+    extra = [f"hydra.sweep.dir={hydra_value(str(root))}", f"hydra.sweep.subdir={subdir}"]
     print(
         f"hrcsim sweep {spec.name}: {len(cells)} cells in {len(grids)} multirun(s) -> {root}"
         + (f"; {len(done)} already done, skipped" if done else ""),
