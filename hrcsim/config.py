@@ -408,8 +408,14 @@ ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
 FIXED_ALLOCATION = ("spec", "reference", "reference_pe")
 FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
+# planner.startable_ties: among allocations equal in z and human time, who gets the spots the robot could
+# start now: left to the search (solver), or the robot (the human gets later spots), or the human.
 STARTABLE_TIES = ("solver", "robot", "human")
+# solver.allocation: one boolean per remaining subtask ("items"), or one count per class of subtasks
+# that the allocation model cannot tell apart ("classes": the same optimum, found faster; ties are
+# broken by the canonical rule of ``planning.planner.q_from_counts`` instead of by the search).
 ALLOCATIONS = ("items", "classes")
+BUILDS = ("proto", "reference")  # solver.build: how the CP-SAT models are written (the same models either way)
 KINEMATICS = ("room", "nominal")
 
 # Sizes: each bound says what grows with the key, so a typo fails here rather than in an allocation.
@@ -673,7 +679,7 @@ class SolverConfig:
                           "processes (CP-SAT releases the GIL while it searches); the same plans")
     min_batch_for_pool: int = param(64, Int(0), "fewer pending decisions than this are solved in-process")
     cache: bool = param(True, BOOL, "reuse the plan of a decision seen before (exact)")
-    build: str = param("proto", OneOf(("proto", "reference")),
+    build: str = param("proto", OneOf(BUILDS),
                        "how the CP-SAT models are written: proto = straight into the CpModelProto (fast); "
                        "reference = through cp_model's modelling layer; the same models either way")
     schedule_memo: bool = param(True, BOOL, "reuse a schedule across decisions that differ only in beliefs (exact)")

@@ -79,12 +79,31 @@ def test_model_names_spelt_out_in_the_schema_match_the_model():
 
     assert config.COLORS == task.COLORS and config.WORLDS == scenario.WORLDS
     assert (config.N_WORKSPACES, config.SPOTS_PER_WORKSPACE) == (task.N_WORKSPACES, task.SPOTS_PER_WORKSPACE)
-    assert config.KEEP_STARTABLE == planner.KEEP_STARTABLE and config.ROBOT_SWITCH == planner.ROBOT_SWITCH
-    assert config.ASSIGN_WHEN == planner.ASSIGN_WHEN and config.FIXED_ALLOCATION == planner.FIXED_ALLOCATION
-    assert config.FIRST_ACTION == planner.FIRST_ACTION and config.STARTABLE_TIES == planner.STARTABLE_TIES
-    assert config.ALLOCATIONS == planner.ALLOCATIONS
+    for name in PLANNER_VOCABULARIES:  # declared once, in the schema; the planner imports them
+        assert getattr(planner, name) is getattr(config, name), name
     assert config.KINEMATICS == kinematics.MODES
     assert set(config.PLANNERS) == set(configs.group_options()["planner"])
+
+
+PLANNER_VOCABULARIES = ("KEEP_STARTABLE", "ROBOT_SWITCH", "ASSIGN_WHEN", "FIXED_ALLOCATION", "FIRST_ACTION",
+                        "STARTABLE_TIES", "ALLOCATIONS", "BUILDS")
+
+
+def test_no_module_declares_a_vocabulary_of_the_schema_again():
+    """Each option's allowed values are declared once (hrcsim/config.py): no other module assigns them."""
+    import ast
+
+    pkg = REPO / "hrcsim"
+    names = set(PLANNER_VOCABULARIES)
+    again = []
+    for f in sorted(pkg.rglob("*.py")):
+        if f.name == "config.py" and f.parent == pkg:
+            continue
+        for node in ast.parse(f.read_text()).body:
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(
+                node, ast.AnnAssign) else []
+            again += [f"{f.relative_to(REPO)}: {t.id}" for t in targets if isinstance(t, ast.Name) and t.id in names]
+    assert again == []
 
 
 def _sample() -> list[str]:

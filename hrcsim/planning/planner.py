@@ -45,6 +45,8 @@ from typing import Iterable, Optional, Sequence
 import numpy as np
 from ortools.sat.python import cp_model
 
+from hrcsim.config import (ALLOCATIONS, ASSIGN_WHEN, BUILDS, FIRST_ACTION, FIXED_ALLOCATION,  # noqa: F401
+                           KEEP_STARTABLE, ROBOT_SWITCH, STARTABLE_TIES)
 from hrcsim.model import task
 
 STATUS_OPTIMAL = "optimal"
@@ -103,21 +105,6 @@ class Decision:
     c_v: float
     c_e: float
     rules: "Rules" = None  # planner rules of the world (None: the defaults)
-
-
-KEEP_STARTABLE = ("no_correction", "always")
-ROBOT_SWITCH = ("cv", "tr_pf")
-ASSIGN_WHEN = ("feasible", "needed")
-FIXED_ALLOCATION = ("spec", "reference", "reference_pe")
-FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
-# planner.startable_ties: among allocations equal in z and human time, who gets the spots the robot could
-# start now: left to the search (solver), or the robot (the human gets later spots), or the human.
-STARTABLE_TIES = ("solver", "robot", "human")
-BUILDS = ("proto", "reference")  # solver.build: how the CP-SAT models are written (the same models either way)
-# solver.allocation: one boolean per remaining subtask ("items"), or one count per class of subtasks
-# that the allocation model cannot tell apart ("classes": the same optimum, found faster; ties are
-# broken by the canonical rule of ``q_from_counts`` instead of by the search).
-ALLOCATIONS = ("items", "classes")
 
 
 @dataclass(frozen=True)
