@@ -42,9 +42,10 @@ def run_study(cfg) -> None:
 def _run_study(obj, cfg_dict, out, claim) -> None:
     planners = {name: compose_planner(name) for name in obj.study.planners}
     cells = paper_cells.cells(obj.study, planners, obj.human)
+    cfgs = [cell_config(cfg_dict, c, planners[c.planner]) for c in cells]  # what each cell runs with
+    names = [sweep_names.cell_name(d) for d in cfgs]
     if not obj.overwrite:  # a cell folder of another config (a sweep's, an earlier study's) is never replaced silently
-        cfgs = [cell_config(cfg_dict, c, planners[c.planner]) for c in cells]
-        output.refuse_other_cells(out, [(sweep_names.cell_name(d), d, manifest.config_hash(d)) for d in cfgs],
+        output.refuse_other_cells(out, [(n, d, manifest.config_hash(d)) for n, d in zip(names, cfgs)],
                                   len(cells), claim.label)
     note = claim.note()  # another config's results replaced (overwrite=true), or an unfinished run's files
     if note:
@@ -70,13 +71,12 @@ def _run_study(obj, cfg_dict, out, claim) -> None:
     # fallback plans, wall-clock-limited plans, episodes that did not end; timed-out and stuck ones per cell
     h = health.assess(obj, df, unfinished=False)
     cell_health = [health.assess(obj, df[df["cell"].to_numpy() == k]) for k in range(len(cells))]
-    for k, hc in enumerate(cell_health):
-        name = sweep_names.cell_name(cell_config(cfg_dict, cells[k], planners[cells[k].planner]))
+    for name, hc in zip(names, cell_health):
         h.problems += [f"cell {name}: {p}" for p in hc.problems if p not in h.problems]
         h.warnings += [f"cell {name}: {w}" for w in hc.warnings if w not in h.warnings]
     for line in h.lines():
         print(line)
-    files = write_cells(out, batch, cells, planners, cfg_dict, cell_health, time.perf_counter() - t0)
+    files = write_cells(out, batch, cells, cfgs, names, cell_health, time.perf_counter() - t0)
     shutil.rmtree(batch)
     print(f"wrote {len(cells)} cell folders (episodes, trajectories, actions, manifest.json) into {out}")
     print(f"wrote {output.write_record(out, 'study', cfg_dict, files)}")  # last: the study is finished
@@ -98,14 +98,14 @@ def cell_config(cfg_dict: dict, cell, planner_cfg) -> dict:
             "planner": planner}
 
 
-def write_cells(out: Path, batch: Path, cells, planners: dict, cfg_dict: dict, cell_health, wall_s: float) -> list:
-    """Split the batch's tables into one folder per cell with its manifest (and its health); the files written."""
+def write_cells(out: Path, batch: Path, cells, cfgs: list, names: list, cell_health, wall_s: float) -> list:
+    """Split the batch's tables into one folder per cell (``names``) with its manifest (its config ``cfgs``
+    and its health); the files written."""
     episodes = pd.read_parquet(batch / "episodes.parquet")
     tables = {k: pd.read_parquet(batch / f"{k}.parquet") for k in ("trajectories", "actions")}
     files = []
-    for k, cell in enumerate(cells):
-        cfg = cell_config(cfg_dict, cell, planners[cell.planner])
-        d = out / sweep_names.cell_name(cfg)
+    for k, (cell, cfg, folder) in enumerate(zip(cells, cfgs, names)):
+        d = out / folder
         d.mkdir(parents=True, exist_ok=True)
         rows = np.flatnonzero(episodes["cell"].to_numpy() == k)
         new_row = pd.Series(np.arange(len(rows)), index=rows)  # the batch's row -> the cell's row
