@@ -12,6 +12,7 @@ BENCHMARKS = {  # name -> (module, one line)
     "overhead": ("benchmarks.overhead", "planning wall per solved decision over CP-SAT solve(): build / search / rest"),
     "record": ("benchmarks.record", "record a run's planning decisions to npz (input of overhead and milp_baseline)"),
     "milp_baseline": ("benchmarks.milp_baseline", "the paper's MILPs in PuLP + CBC against CP-SAT: agreement and time"),
+    "ref2022": ("benchmarks.ref2022", "the 2022 simulator itself on the paper's grid, headless (HiGHS): hrcsim's yardstick"),
 }
 
 

@@ -411,6 +411,7 @@ FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 # planner.startable_ties: among allocations equal in z and human time, who gets the spots the robot could
 # start now: left to the search (solver), or the robot (the human gets later spots), or the human.
 STARTABLE_TIES = ("solver", "robot", "human")
+KEEP_ONE_ASSIGNED = ("include", "fallback")
 # solver.allocation: one boolean per remaining subtask ("items"), or one count per class of subtasks
 # that the allocation model cannot tell apart ("classes": the same optimum, found faster; ties are
 # broken by the canonical rule of ``planning.planner.q_from_counts`` instead of by the search).
@@ -653,6 +654,11 @@ class PlannerConfig:
         "solver", OneOf(STARTABLE_TIES), "among allocations of equal cost and human time, who gets the spots the "
         "robot could start now: solver = whichever CP-SAT finds; robot = the robot (the human gets later spots of "
         "the chains); human = the human (the tables move with it: docs/model.md)",
+    )
+    keep_one_assigned: str = param(
+        "include", OneOf(KEEP_ONE_ASSIGNED), "the set U the robot keeps one startable subtask of: include = "
+        "every startable spot, those assigned to the human too; fallback = without the spots assigned to the "
+        "human unless U holds no other (the 2022 code, planner.py:141-147, 207-213; sim2022's default)",
     )
     fixed_allocation: str = param(
         "spec", OneOf(FIXED_ALLOCATION), "the allocation of a non-adaptive planner: spec = SPEC §6's costs with the "

@@ -127,3 +127,22 @@ def test_the_checker_sees_imports_inside_functions(tmp_path):
     # The rule must not be fooled by a deferred import: one of the app's functions imports lazily.
     lazy = [m for m in MODULES if wing(m) == "cli"]
     assert lazy and "hrcsim.app.run" in GRAPH["hrcsim.cli"]
+
+
+def _config_like(src: str) -> bool:
+    """Whether the object of a getattr names a config section (cfg, *_cfg, obj.<section>, g: a world's)."""
+    return "cfg" in src or src.startswith("obj.") or src == "g"
+
+
+def test_no_config_value_is_read_with_a_default_of_its_own():
+    """Every config key has one default, the schema's: ``getattr(cfg, "key", default)`` would be a second."""
+    import ast
+
+    found = []
+    for path in sorted(PKG.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "getattr"
+                    and len(node.args) == 3 and _config_like(ast.unparse(node.args[0]))):
+                found.append(f"{path.relative_to(PKG.parent)}:{node.lineno}: {ast.unparse(node)}")
+    assert not found, "config read with a default beside the schema's:\n" + "\n".join(found)

@@ -66,8 +66,8 @@ def _render(obj, out: Path) -> list[Path]:
     with progress.Steps("render frames", "frame", obj.quiet) as bar:
         pics = render.render_episode(
             r.actions, scen.colors, obj.scenario, float(e.speed), obj.render, out, backend=backend,
-            robot_speed=getattr(obj.dynamics, "robot_speed_mps", None),
-            red_light_zone_m=getattr(obj.dynamics, "red_light_zone_m", None),
+            robot_speed=obj.dynamics.robot_speed_mps,
+            red_light_zone_m=obj.dynamics.red_light_zone_m,
             trace=trace, progress=bar,
         )
     period = pics.times[1] - pics.times[0] if len(pics.times) > 1 else 0.0

@@ -61,8 +61,8 @@ class EventDynamics(base.Dynamics):
         self.robot_trip_spot = jnp.asarray(scenario.robot_trip_spot_m, jnp.float32)
         self.robot_return_trip = jnp.asarray(scenario.robot_return_trip_m, jnp.float32)
         self.sa_dwell = float(robot_cfg.sa_dwell_s)
-        self.plan_time = float(getattr(robot_cfg, "plan_time_s", 0.0))
-        self.kinematics = str(getattr(dynamics_cfg, "kinematics", "room"))
+        self.plan_time = float(robot_cfg.plan_time_s)
+        self.kinematics = str(dynamics_cfg.kinematics)
         if self.kinematics not in kinematics.MODES:
             raise ValueError(f"dynamics.kinematics={self.kinematics!r}: allowed: {list(kinematics.MODES)}")
         # Seconds the busy robot is in its red-light zone when driving off / arriving (room kinematics).

@@ -134,7 +134,7 @@ class MjxDynamics(base.Dynamics):
     name = "mjx"
 
     def __init__(self, scenario, human_cfg, robot_cfg, dynamics_cfg):
-        plan_time = float(getattr(robot_cfg, "plan_time_s", 0.0))
+        plan_time = float(robot_cfg.plan_time_s)
         if plan_time > 0:
             raise ValueError(f"robot.plan_time_s={plan_time!r}: allowed with dynamics=mjx: 0 (event only)")
         self.world = str(scenario.world)

@@ -109,7 +109,7 @@ def make_params(cfg) -> EstimatorParams:
         lead_weight=float(cfg.lead_weight),
         eps=float(cfg.eps),
         empty_lead=float(cfg.empty_lead),
-        empty_informative=bool(getattr(cfg, "empty_assign_informative", True)),
+        empty_informative=bool(cfg.empty_assign_informative),
     )
 
 

@@ -99,11 +99,11 @@ def build(scenario_cfg, robot_cfg, human_speed: float = 1.2) -> Scenario:
     ``human_speed``: the planner's human speed (m/s), the reference of
     ``scenario.robot_time_ratio``.
     """
-    world = str(getattr(scenario_cfg, "name", "kitting"))
+    world = str(scenario_cfg.name)
     if world not in WORLDS:
         raise ValueError(f"scenario.name={world!r}: unknown world; allowed: {list(WORLDS)}")
     scen = _sim2022(scenario_cfg) if world == "sim2022" else _kitting(scenario_cfg, robot_cfg)
-    ratio = getattr(scenario_cfg, "robot_time_ratio", None)
+    ratio = scenario_cfg.robot_time_ratio
     if ratio is not None:
         scen = with_time_ratio(scen, float(ratio), human_speed)
     return scen
@@ -143,7 +143,7 @@ def _sim2022(cfg) -> Scenario:
     far = np.isin(ws + 1, np.asarray(list(g.human_far_ws), int))
     robot_exec = robot_t.copy()
     human_factor = None
-    timing = str(getattr(g, "timing", "nominal"))
+    timing = str(g.timing)
     if timing == "as_run":
         # Human legs last round(d / v) whole seconds, in 16 steps a second less one; the carry leg's
         # steps are slower. The robot moves in fixed steps until it is within robot_arrive_px.
@@ -179,7 +179,7 @@ def _sim2022(cfg) -> Scenario:
         robot_zone_s=zone,
         shared_stock=bool(cfg.shared_stock),
         release_on_selection=bool(cfg.release_on_selection),
-        release_correction_on_start=bool(getattr(cfg, "release_correction_on_start", False)),
+        release_correction_on_start=bool(cfg.release_correction_on_start),
         human_exec_factor=human_factor,
         robot_speed_mps=float(g.robot_px_per_s) * m,
         table_zone_m=float(g.table_zone_px) * m,
@@ -234,7 +234,7 @@ def _kitting(scenario_cfg, robot_cfg) -> Scenario:
         robot_trip_spot_m=robot_trip[colors],
         # A returned block goes to the conveyor, beside the robot's near table.
         robot_return_trip_m=np.full(task.N_SPOTS, near_robot),
-        shared_stock=bool(getattr(scenario_cfg, "shared_stock", False)),
-        release_on_selection=bool(getattr(scenario_cfg, "release_on_selection", False)),
-        release_correction_on_start=bool(getattr(scenario_cfg, "release_correction_on_start", False)),
+        shared_stock=bool(scenario_cfg.shared_stock),
+        release_on_selection=bool(scenario_cfg.release_on_selection),
+        release_correction_on_start=bool(scenario_cfg.release_correction_on_start),
     )

@@ -46,7 +46,7 @@ import numpy as np
 from ortools.sat.python import cp_model
 
 from hrcsim.config import (ALLOCATIONS, ASSIGN_WHEN, BUILDS, FIRST_ACTION, FIXED_ALLOCATION,  # noqa: F401
-                           KEEP_STARTABLE, ROBOT_SWITCH, STARTABLE_TIES)
+                           KEEP_ONE_ASSIGNED, KEEP_STARTABLE, ROBOT_SWITCH, STARTABLE_TIES)
 from hrcsim.model import task
 
 STATUS_OPTIMAL = "optimal"
@@ -123,7 +123,9 @@ class Rules:
     ``first_action``: the tie-break among makespan-optimal schedules for the
     robot's first action (``first_action_ties``). ``startable_ties``: the
     tie-break among allocations of equal z and human time for the spots in U
-    (``allocation_tiebreak``).
+    (``allocation_tiebreak``). ``keep_one_assigned``: whether the spots assigned to the human are in
+    the set the robot keeps one of (include), or only when it holds no other spot (fallback: the
+    2022 code, planner.py:141-147, 207-213).
     """
 
     keep_startable: str = "no_correction"
@@ -137,32 +139,33 @@ class Rules:
     reference_error: bool = False
     first_action: str = "shortest"
     startable_ties: str = "solver"
+    keep_one_assigned: str = "include"
 
     def key(self) -> bytes:
         return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
                 f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
                 f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}"
                 f"{int(self.reference_fixed)}{int(self.reference_error)}{FIRST_ACTION.index(self.first_action)}"
-                f"{STARTABLE_TIES.index(self.startable_ties)}").encode()
+                f"{STARTABLE_TIES.index(self.startable_ties)}{KEEP_ONE_ASSIGNED.index(self.keep_one_assigned)}").encode()
 
 
 DEFAULT_RULES = Rules()
 
 
 def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
-    """``Rules`` from a planner config section (missing keys keep their defaults) and the world's
-    precedence rule (``scenario.release_on_selection``)."""
-    d = DEFAULT_RULES
+    """``Rules`` from a planner config section and the world's precedence rule
+    (``scenario.release_on_selection``)."""
     r = Rules(
-        keep_startable=str(getattr(planner_cfg, "keep_startable", d.keep_startable)),
-        preassign=bool(getattr(planner_cfg, "preassign", d.preassign)),
-        robot_switch=str(getattr(planner_cfg, "robot_switch", d.robot_switch)),
-        correction_load=bool(getattr(planner_cfg, "correction_load", d.correction_load)),
-        assign_when=str(getattr(planner_cfg, "assign_when", d.assign_when)),
-        assign_lag_s=float(getattr(planner_cfg, "assign_lag_s", d.assign_lag_s)),
+        keep_startable=str(planner_cfg.keep_startable),
+        preassign=bool(planner_cfg.preassign),
+        robot_switch=str(planner_cfg.robot_switch),
+        correction_load=bool(planner_cfg.correction_load),
+        assign_when=str(planner_cfg.assign_when),
+        assign_lag_s=float(planner_cfg.assign_lag_s),
         release_on_selection=bool(release_on_selection),
-        first_action=str(getattr(planner_cfg, "first_action", d.first_action)),
-        startable_ties=str(getattr(planner_cfg, "startable_ties", d.startable_ties)),
+        first_action=str(planner_cfg.first_action),
+        startable_ties=str(planner_cfg.startable_ties),
+        keep_one_assigned=str(planner_cfg.keep_one_assigned),
     )
     if r.assign_when not in ASSIGN_WHEN:
         raise ValueError(f"planner.assign_when={r.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
@@ -174,6 +177,8 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         raise ValueError(f"planner.first_action={r.first_action!r}: allowed: {list(FIRST_ACTION)}")
     if r.startable_ties not in STARTABLE_TIES:
         raise ValueError(f"planner.startable_ties={r.startable_ties!r}: allowed: {list(STARTABLE_TIES)}")
+    if r.keep_one_assigned not in KEEP_ONE_ASSIGNED:
+        raise ValueError(f"planner.keep_one_assigned={r.keep_one_assigned!r}: allowed: {list(KEEP_ONE_ASSIGNED)}")
     return r
 
 
@@ -226,6 +231,7 @@ class Instance:
     in_i: np.ndarray  # (20,) bool: remaining subtasks I
     corr: np.ndarray  # (20,) bool: misplaced spots with a correction subtask
     startable: np.ndarray  # (20,) bool: U, spots the robot could start now by placing a block
+    keep_one: np.ndarray  # (20,) bool: the part of U of "the robot keeps one startable subtask" (keep_one_assigned)
     pred_ready: np.ndarray  # (20,) bool: first in chain, or predecessor placed correctly and not in hand
     pred_taken: np.ndarray  # (20,) bool: predecessor in the human's hand, and pre-assignment is on
     excluded: np.ndarray  # (20,) bool
@@ -299,6 +305,10 @@ def prepare(d: Decision, scale: int) -> Instance:
     # The 2022 world's precedence: a taken predecessor already releases the spot, for the robot too.
     startable = in_i & robot_can & _REDO[st] & (pred_ready | (in_hand & rules.release_on_selection))
     pred_taken = in_hand & (rules.preassign or rules.release_on_selection)
+    keep_one = startable
+    if rules.keep_one_assigned == "fallback":  # the 2022 code: U without the spots assigned to the human, if any
+        unassigned = startable & (st != task.ASSIGNED_HUMAN)
+        keep_one = unassigned if unassigned.any() else startable
     busy_end = int(np.rint(max(0.0, float(d.human_remaining)) * scale))
     if human_busy.any():
         busy_end = max(1, busy_end)  # the action is not over at the decision time
@@ -308,6 +318,7 @@ def prepare(d: Decision, scale: int) -> Instance:
         in_i=in_i,
         corr=corr,
         startable=startable,
+        keep_one=keep_one,
         pred_ready=pred_ready,
         pred_taken=pred_taken,
         excluded=excluded,
@@ -434,8 +445,9 @@ def _allocate(
     m.add(z >= sum(int(ch[i]) * q[i] for i in idx))
     m.add(z >= sum(int(cr[i]) * (1 - q[i]) for i in idx) + load)
     u = [i for i in idx if inst.startable[i]]
-    if u and keeps_startable(inst):
-        m.add(sum(q[i] for i in u) <= len(u) - 1)
+    keep = [i for i in idx if inst.keep_one[i]]
+    if keep and keeps_startable(inst):
+        m.add(sum(q[i] for i in keep) <= len(keep) - 1)
     for f in clauses:
         m.add_bool_or([q[i] if f[i] == Q_ROBOT else q[i].Not() for i in idx])
     human_time = sum(int(inst.dh[i]) * q[i] for i in idx)
@@ -468,12 +480,12 @@ def _minimise_allocation(m, inst: Instance, idx, z, human_time, startable, param
 
 def allocation_classes(inst: Instance, idx: Sequence[int], ch: np.ndarray, cr: np.ndarray) -> list[list[int]]:
     """The remaining subtasks grouped by all that the allocation model reads of one: its two costs,
-    its human time, who may do it and whether it is startable. Classes in the order of their first
+    its human time, who may do it, whether it is startable and in the keep-one set. Classes in the order of their first
     spot, spots in index order (a chain's spots in chain order)."""
     groups: dict[tuple, list[int]] = {}
     for i in idx:
         k = (int(ch[i]), int(cr[i]), int(inst.dh[i]), bool(inst.robot_can[i]), bool(inst.human_can[i]),
-             bool(inst.startable[i]))
+             bool(inst.startable[i]), bool(inst.keep_one[i]))
         groups.setdefault(k, []).append(int(i))
     return list(groups.values())
 
@@ -508,8 +520,9 @@ def _allocate_classes(inst: Instance, idx, ch, cr, load: int, params: SolveParam
     m.add(z >= sum(int(ch[g[0]]) * x for g, x in zip(groups, n)))
     m.add(z >= sum(int(cr[g[0]]) * (len(g) - x) for g, x in zip(groups, n)) + load)
     u = [(g, x) for g, x in zip(groups, n) if inst.startable[g[0]]]
-    if u and keeps_startable(inst):
-        m.add(sum(x for _, x in u) <= sum(len(g) for g, _ in u) - 1)
+    keep = [(g, x) for g, x in zip(groups, n) if inst.keep_one[g[0]]]
+    if keep and keeps_startable(inst):
+        m.add(sum(x for _, x in keep) <= sum(len(g) for g, _ in keep) - 1)
     human_time = sum(int(inst.dh[g[0]]) * x for g, x in zip(groups, n))
     solver, res = _minimise_allocation(m, inst, idx, z, human_time, [x for _, x in u], params)
     if res not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
@@ -768,9 +781,9 @@ class Planner:
             time_limit_s=float(solver_cfg.time_limit_s),
             seed=int(solver_cfg.seed),
             num_workers=int(solver_cfg.num_search_workers),
-            presolve=bool(getattr(solver_cfg, "presolve", False)),
-            deterministic_limit=float(getattr(solver_cfg, "deterministic_limit", 0.0)),
-            allocation=str(getattr(solver_cfg, "allocation", "items")),
+            presolve=bool(solver_cfg.presolve),
+            deterministic_limit=float(solver_cfg.deterministic_limit),
+            allocation=str(solver_cfg.allocation),
         )
         if self.params.allocation not in ALLOCATIONS:
             raise ValueError(f"solver.allocation={self.params.allocation!r}: allowed: {list(ALLOCATIONS)}")
@@ -782,11 +795,11 @@ class Planner:
         # Schedules by ``schedule_key``: a schedule does not depend on the beliefs that chose
         # its allocation (``solver.schedule_memo``; a schedule is a function of its key, so no plan changes).
         self.schedules: dict[bytes, Optional[Schedule]] = {}
-        self.schedule_memo = bool(getattr(solver_cfg, "schedule_memo", True))
+        self.schedule_memo = bool(solver_cfg.schedule_memo)
         self.schedule_hits = 0
         # How the two models are built (solver.build): "proto" writes the CpModelProto directly
         # (hrcsim.planning.proto, the same models), "reference" goes through cp_model's modelling layer.
-        self.build = str(getattr(solver_cfg, "build", "proto"))
+        self.build = str(solver_cfg.build)
         if self.build not in BUILDS:
             raise ValueError(f"solver.build={self.build!r}: allowed: {list(BUILDS)}")
 

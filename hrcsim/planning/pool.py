@@ -52,7 +52,7 @@ _THREAD_PLANNERS = threading.local()  # each planning thread's planners, by sett
 def plan_settings(solver_cfg) -> tuple:
     """The solver settings a plan depends on besides its instance (the shared store's name)."""
     return tuple(
-        (k, getattr(solver_cfg, k, None))
+        (k, getattr(solver_cfg, k))
         for k in ("cost_scale", "time_limit_s", "deterministic_limit", "seed", "num_search_workers",
                   "presolve", "max_retries", "allocation")
     )
@@ -68,7 +68,7 @@ def clear_shared_plans() -> None:
 
 
 def _executor_key(n_procs: int, solver_cfg) -> tuple:
-    return (n_procs, plan_settings(solver_cfg), getattr(solver_cfg, "schedule_memo", True))
+    return (n_procs, plan_settings(solver_cfg), solver_cfg.schedule_memo)
 
 
 def shared_executor(n_procs: int, solver_cfg) -> ProcessPoolExecutor:
@@ -176,7 +176,7 @@ class DecisionPool:
         self.min_batch = int(solver_cfg.min_batch_for_pool)
         n = int(solver_cfg.processes)
         self.n_procs = n if n > 0 else usable_cores()
-        self.threads = bool(getattr(solver_cfg, "threads", False))  # plan in threads, not worker processes
+        self.threads = bool(solver_cfg.threads)  # plan in threads, not worker processes
         self.local = planner_mod.Planner(_no_cache(solver_cfg))
         self.cache = shared_plans(solver_cfg)  # digest of the canonical key -> plan
         self.seen: dict[bytes, None] = {}  # digests of this pool's decisions (oldest first): its hits repeat these
@@ -194,9 +194,9 @@ class DecisionPool:
         self.t_h = t_h.astype(float)
         self.t_r = t_r.astype(float)
         self.c_f, self.c_v, self.c_e = planner_mod.costs(planner_cfg, float(t_h.max()), float(t_r.max()))
-        self.rules = planner_mod.rules_from_config(planner_cfg, bool(getattr(scenario, "release_on_selection", False)))
+        self.rules = planner_mod.rules_from_config(planner_cfg, bool(scenario.release_on_selection))
         # The rules of a non-adaptive episode's decisions (the view says which episodes are).
-        fixed = str(getattr(planner_cfg, "fixed_allocation", "spec"))
+        fixed = str(planner_cfg.fixed_allocation)
         self.fixed_rules = replace(self.rules, reference_fixed=fixed in ("reference", "reference_pe"),
                                    reference_error=fixed == "reference_pe")
 

@@ -221,9 +221,9 @@ def allocation_proto(inst: pm.Instance, scale: int, idx: list, clauses: list):
     t = {qv[i]: cr[i] for i in idx}
     t[z] = 1
     _add_linear(cons, t, sum(cr[i] for i in idx) + load, INT_MAX)
-    u = [i for i in idx if startable[i]]
-    if u and pm.keeps_startable(inst):
-        cons.append(_linear({qv[i]: 1 for i in u}, INT_MIN, len(u) - 1))
+    keep = [i for i in idx if inst.keep_one[i]]
+    if keep and pm.keeps_startable(inst):
+        cons.append(_linear({qv[i]: 1 for i in keep}, INT_MIN, len(keep) - 1))
     for f in clauses:
         cons.add().bool_or.literals.extend([qv[i] if f[i] == pm.Q_ROBOT else -qv[i] - 1 for i in idx])
     weight = sum(dh[i] for i in idx) + 1
@@ -252,9 +252,9 @@ def allocation_classes_proto(inst: pm.Instance, scale: int, idx: list):
     t = {k: cr[g[0]] for k, g in enumerate(groups)}
     t[z] = 1
     _add_linear(cons, t, sum(cr[g[0]] * len(g) for g in groups) + load, INT_MAX)
-    u = [k for k, g in enumerate(groups) if inst.startable[g[0]]]
-    if u and pm.keeps_startable(inst):
-        cons.append(_linear({k: 1 for k in u}, INT_MIN, sum(len(groups[k]) for k in u) - 1))
+    keep = [k for k, g in enumerate(groups) if inst.keep_one[g[0]]]
+    if keep and pm.keeps_startable(inst):
+        cons.append(_linear({k: 1 for k in keep}, INT_MIN, sum(len(groups[k]) for k in keep) - 1))
     weight = sum(dh[i] for i in idx) + 1
     w, sgn = pm.allocation_tiebreak(inst.rules, len(idx))
     t = {k: dh[g[0]] * w + (sgn if inst.startable[g[0]] else 0) for k, g in enumerate(groups)}

@@ -55,23 +55,23 @@ class Engine:
             assign_poly=tuple(float(x) for x in human_cfg.assign_poly),
             spot_far=jnp.asarray(scenario.human_far_spot),
             colors=self.colors,
-            cascade=bool(getattr(human_cfg, "cascade", True)),
-            take_back=bool(getattr(human_cfg, "take_back", True)),
+            cascade=bool(human_cfg.cascade),
+            take_back=bool(human_cfg.take_back),
         )
-        policy = str(getattr(human_cfg, "policy", "spec"))
+        policy = str(human_cfg.policy)
         if policy not in validate.HUMAN_POLICIES:
             raise ValueError(f"human.policy={policy!r}: allowed: {list(validate.HUMAN_POLICIES)}")
         self.policy = policy
         self.wrong_assign_class = {"assign": task.F_ASSIGN, "other": task.F_OTHER}[
-            str(getattr(est_cfg, "wrong_assign_class", "assign"))]
-        self.error_at_selection = str(getattr(est_cfg, "error_observed_at", "placement")) == "selection"
-        self.waits_first = True if robot_cfg is None else bool(getattr(robot_cfg, "waits_for_first_action", True))
+            str(est_cfg.wrong_assign_class)]
+        self.error_at_selection = str(est_cfg.error_observed_at) == "selection"
+        self.waits_first = True if robot_cfg is None else bool(robot_cfg.waits_for_first_action)
         # The study robot's code: its first plan waits through the human's assignments to it.
-        self.first_plan_own = str(getattr(robot_cfg, "first_plan_after", "action")) == "own_move"
-        self.shared_stock = bool(getattr(scenario, "shared_stock", False))
-        self.release_on_selection = bool(getattr(scenario, "release_on_selection", False))
+        self.first_plan_own = str(robot_cfg.first_plan_after) == "own_move"
+        self.shared_stock = bool(scenario.shared_stock)
+        self.release_on_selection = bool(scenario.release_on_selection)
         # The 2022 code: a correction is finished when selected; its spot is free from the return's start.
-        self.release_correction = bool(getattr(scenario, "release_correction_on_start", False))
+        self.release_correction = bool(scenario.release_correction_on_start)
         # (round function, batch, devices) already run once: a run's timing counts only the
         # first call of each as compilation, also when a sweep's later cells reuse the engine.
         self.first_calls: set[tuple] = set()

@@ -65,7 +65,7 @@ def allowed_share(cfg) -> float:
     """``solver.max_fallback_share``, checked (a ``ConfigError`` when not in [0, 1])."""
     from hrcsim import validate
 
-    v = getattr(cfg.solver, "max_fallback_share", 0.0)
+    v = cfg.solver.max_fallback_share
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and 0.0 <= v <= 1.0
     if not ok:
         raise validate.ConfigError(f"invalid configuration:\n  {SHARE_KEY}={v!r}: must be a share in [0, 1] "

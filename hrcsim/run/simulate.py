@@ -171,7 +171,7 @@ def device_mesh(cfg):
 
     from hrcsim import validate
 
-    want = str(getattr(cfg, "devices", "all"))
+    want = str(cfg.devices)
     devs = jax.devices()
     k = len(devs) if want == "all" else int(want)
     if k > len(devs):

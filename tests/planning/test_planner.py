@@ -817,6 +817,26 @@ def test_a_pending_correction_lifts_the_keep_one_rule(scen):
     assert (q_always[[5, 10, 15]] == P.Q_ROBOT).sum() == 1
 
 
+def test_the_2022_keep_one_set_leaves_out_the_spots_assigned_to_the_human(scen):
+    st = np.full(task.N_SPOTS, task.INITIAL)
+    st[[0, 5, 10]] = task.ASSIGNED_HUMAN  # three chain heads already assigned to the human
+    st[15] = task.PLACED_CORRECT  # chain 3 begun: its next spot, 16, is startable
+    startable = {0, 5, 10, 16}
+    inc = P.prepare(_crafted(scen, st), SCALE)
+    fb = P.prepare(_crafted(scen, st, keep_one_assigned="fallback"), SCALE)
+    assert set(np.flatnonzero(inc.startable)) == set(np.flatnonzero(fb.startable)) == startable
+    assert set(np.flatnonzero(inc.keep_one)) == startable
+    assert set(np.flatnonzero(fb.keep_one)) == {16}
+    q = P.allocate(_crafted(scen, st, keep_one_assigned="fallback"), SCALE)
+    assert q[16] == P.Q_ROBOT and (q[[0, 5, 10]] == P.Q_HUMAN).all(), q
+    # With every startable spot assigned to the human, the set falls back to all of them.
+    st[15], st[16] = task.ASSIGNED_HUMAN, task.INITIAL
+    fb_all = P.prepare(_crafted(scen, st, keep_one_assigned="fallback"), SCALE)
+    assert set(np.flatnonzero(fb_all.keep_one)) == {0, 5, 10, 15}
+    assert P.cache_key(_crafted(scen, st), SCALE) != P.cache_key(_crafted(scen, st, keep_one_assigned="fallback"),
+                                                                 SCALE)
+
+
 def test_the_robot_assigns_the_successor_of_a_spot_in_the_humans_hand(scen):
     # The human is placing spot 5 (block in hand); spot 6 is next in its chain.
     d = _crafted(scen, busy_spot=5, remaining=4.0)

@@ -63,6 +63,7 @@ def _generated(n: int, seed: int) -> list[pm.Decision]:
     states = (task.INITIAL, task.ASSIGNED_HUMAN, task.ASSIGNED_ROBOT_CORRECT, task.ASSIGNED_ROBOT_WRONG,
               task.PLACED_CORRECT, task.MISPLACED)
     rule_sets = [pm.DEFAULT_RULES, pm.Rules(keep_startable="always", preassign=False, startable_ties="robot"),
+                 pm.Rules(keep_one_assigned="fallback", robot_switch="tr_pf"),
                  pm.Rules(robot_switch="tr_pf", correction_load=False, release_on_selection=True),
                  pm.Rules(assign_when="needed", assign_lag_s=2.0, reference_fixed=True, startable_ties="human")]
     out = []

@@ -36,3 +36,6 @@ planner:
   # The non-adaptive planners: the 2022 code's only non-adaptive allocation, with the error term at the
   # planner's fixed p_e (0 or 0.35) as the paper describes them; reference: the block's literal 0 (docs/model.md).
   fixed_allocation: reference_pe
+  # The set the robot keeps one startable subtask of leaves out the spots assigned to the human unless it
+  # holds no other (the 2022 code, planner.py:141-147, 207-213).
+  keep_one_assigned: fallback

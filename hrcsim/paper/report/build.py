@@ -14,8 +14,9 @@ import pandas as pd
 
 from hrcsim import tables
 from hrcsim.paper.report import figures as figs
-from hrcsim.paper.report.collect import (Collection, Group, collect, sub_collection, table_cells, world_block,
-                                         world_options, world_sentence)
+from hrcsim.paper.report.agreement import agreement_all, agreement_markdown, band_sentence
+from hrcsim.paper.report.collect import (RATIO_KEY, Collection, Group, collect, effective_values, sub_collection,
+                                         table_cells, world_block, world_options, world_sentence)
 from hrcsim.paper.report.common import GROUP_DIR, METRIC_SHORT, ReportError, n_note, small_n_note, verdict
 from hrcsim.paper.report.findings import FINDING_SHORT, findings, findings_markdown
 from hrcsim.paper.report.match import PAPER_N, MATCH_NOTE, match_counts, paper_match, paper_match_markdown
@@ -64,13 +65,23 @@ def report_group(col: Collection, g: Group, out: Path, figures: bool = True) -> 
     match.to_csv(out / "paper_match.csv", index=False)
     (out / "paper_match.md").write_text(paper_match_markdown(match, head, world))
     written["paper_match.md"], written["paper_match.csv"] = out / "paper_match.md", out / "paper_match.csv"
+    band = None
+    fixed = effective_values(g.cells, "planner.fixed_allocation")
+    own_times = opts.get(RATIO_KEY, [None]) == [None]  # rescaled robot times are no longer the 2022 world's
+    if opts.get("scenario.name") == ["sim2022"] and own_times and len(fixed) == 1:
+        agree, runs = agreement_all(tcells, str(fixed[0]))
+        if runs:
+            agree.to_csv(out / "code2022.csv", index=False)
+            (out / "code2022.md").write_text(agreement_markdown(agree, runs, str(fixed[0]), head, world))
+            written["code2022.md"], written["code2022.csv"] = out / "code2022.md", out / "code2022.csv"
+            band = band_sentence(agree)
     fl = findings(tcells, cmps["n_human_errors"], cmps["n_assigned_to_human"])
     (out / "findings.md").write_text(findings_markdown(fl, world, head, world_sentence(opts), match,
-                                                       len(col.skipped)))
+                                                       len(col.skipped), band))
     written["findings.md"] = out / "findings.md"
     if figures:
         written.update(figs.write_figures(sub, tcells, out / "figures", n_note(sub.cells)))
-    return {"written": written, "findings": fl, "match": match, "cells": tcells, "options": opts}
+    return {"written": written, "findings": fl, "match": match, "cells": tcells, "options": opts, "code2022": band}
 
 
 def _groups_index(col: Collection, results: dict, out: Path) -> dict:

@@ -365,6 +365,18 @@ def _is_option(key: str) -> bool:
     return not any(key == k or key.startswith(k + ".") for k in NOT_OPTIONS)
 
 
+def effective_values(cells, key: str) -> list:
+    """The distinct values of ``key`` over ``cells``: each cell's manifest, else its world's default."""
+    out = []
+    for c in cells:
+        flat = _flat(c.manifest.get("config") or {})
+        world = str(flat.get("scenario.name", WORLD_DEFAULTS["scenario.name"]))
+        v = flat.get(key, world_defaults(world).get(key))
+        if v not in out:
+            out.append(v)
+    return out
+
+
 def world_options(cells) -> dict:
     """{key: [distinct values]} of the world keys, ``SHOWN_KEYS`` and every option whose value in some
     cell's manifest differs from the defaults of that cell's world (read from the schema's configs);

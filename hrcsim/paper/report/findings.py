@@ -203,13 +203,15 @@ def findings(cells: dict, cmp_err: pd.DataFrame, cmp_asg: pd.DataFrame) -> list[
 
 
 def findings_markdown(fl: list, world: list[str], head: str, sentence: str, match: pd.DataFrame,
-                      n_skipped: int) -> str:
+                      n_skipped: int, code2022: str | None = None) -> str:
     """findings.md of one group: the world, each finding with its verdict, and the paper-match count."""
     lines = ["# The paper's qualitative findings", "", *world, head, sentence, ""]
     for i, (ok, text) in enumerate(fl, 1):
         lines.append(f"{i}. {verdict(ok)}: {text}")
     n_ok = sum(1 for ok, _ in fl if ok)
     lines += ["", f"{n_ok} of {len(fl)} findings reproduced. {match_summary(match)} (paper_match.md)"]
+    if code2022:
+        lines += ["", code2022]
     if n_skipped:
         lines += ["", f"Left out: {n_skipped} folder(s) without a verified manifest (see cells.md)."]
     return "\n".join(lines) + "\n"
