@@ -7,7 +7,7 @@ N ?= 40
 # The study under reproduce runs the event backend: on 2 CPU cores dynamics=mjx (the
 # default of hrcsim) about doubles its time (docs/mjx.md). make reproduce DYN=mjx for the MJX room.
 DYN ?= event
-# The paper's study runs in its own simulation world (SPEC §11); WORLD=kitting for the user-study room.
+# The paper's study runs in its own simulation world (the 2022 simulator); WORLD=kitting for the user-study room.
 WORLD ?= sim2022
 
 .PHONY: setup reproduce test test-fast bench clean

@@ -25,14 +25,14 @@ The formulations, as printed in the paper:
 lin1  min z  s.t.  z >= sum_i q_i (t_i^h p_f + c_f (1 - p_f) + c_v x_i^robot)
                    z >= sum_i (1 - q_i) (t_i^r + p_e c_e + c_v x_i^human)
                    sum_{i in U} q_i <= |U| - 1
-      (the paper writes c_h, c_r in lin1 and c_v in eq. cost; SPEC §6 says c_v)
+      (the paper writes c_h, c_r in lin1 and c_v in eq. cost; the paper's planner (§IV-B) says c_v)
 lin2  min z  s.t.  f_i <= s_j for each precedence i -> j
                    s_i - f_j + M (1 - o_ij) >= 0,  s_j - f_i + M o_ij >= 0   for each pair on one agent
                    s_i - M b_i <= 0 (i in V),  sum_{i in V} b_i <= |V| - 1
                    z - f_i >= 0
       with M = the horizon (busy time + every duration): the smallest valid M.
 
-What hrcsim's instance adds, in both solvers (SPEC §6): the problem-dependent
+What hrcsim's instance adds, in both solvers (the paper's planner, §IV-B): the problem-dependent
 constraints of eq. opt2_cons5 (a subtask goes to the human when the robot
 holds no block of its color and vice versa), the robot's correction load
 (the tau^e returns are robot-only, so their time is a constant on the robot
@@ -44,7 +44,7 @@ so they constrain nothing and are left out.
 
 Closed (benchmarks/README.md, results/milp_baseline*.json): CP-SAT is 174x
 faster per decision at equal optima; the formulation exactly as printed (no
-correction load, tau^a inside lin2) models a stricter robot than SPEC §6, and
+correction load, tau^a inside lin2) models a stricter robot than the paper's planner (§IV-B), and
 pruning chain-ordered disjunction pairs barely helps CBC. The code of those two
 variants (``--strict-paper``, ``--variant pruned``) is in git history.
 """

@@ -5,7 +5,7 @@
 A and B are each an ``episodes.parquet`` (``hrcsim run`` / ``hrcsim study``),
 or a folder: a run's or study's ``out`` (its ``episodes.parquet``), or a
 sweep's (``hrcsim sweep``: one ``episodes.parquet`` in each cell folder).
-Used for the mjx/event cross-check (SPEC §8): the same cells run under
+Used for the mjx/event cross-check (docs/mjx.md): the same cells run under
 ``dynamics=event`` and ``dynamics=mjx`` with the same seed. Cells are
 matched by (planner, P_follow, P_error), or by cell folder when both are
 sweeps; both runs must hold the same cells. Prints, per metric, in how many

@@ -412,6 +412,9 @@ FIRST_ACTION = ("shortest", "human_assigned", "shortest_then_assigned")
 # start now: left to the search (solver), or the robot (the human gets later spots), or the human.
 STARTABLE_TIES = ("solver", "robot", "human")
 KEEP_ONE_ASSIGNED = ("include", "fallback")
+# planner.schedule_lags: the scheduling model's timing rules: none, or the 2022 scheduler's (its MILP,
+# planner.py:255-262, 293-307, and the assignment subtask it adds, tasks.py:185-194).
+SCHEDULE_LAGS = ("none", "code2022")
 # solver.allocation: one boolean per remaining subtask ("items"), or one count per class of subtasks
 # that the allocation model cannot tell apart ("classes": the same optimum, found faster; ties are
 # broken by the canonical rule of ``planning.planner.q_from_counts`` instead of by the search).
@@ -443,7 +446,7 @@ RENDER_MAX_FRAMES = 10_000  # PNG files written by one render
 
 @dataclass
 class Sim2022Geometry:
-    """The paper's 2022 simulation world (SPEC §11.2): points in pixels, speeds in pixels per second."""
+    """The paper's 2022 simulation world (the 2022 geometry, visualhci.py:247-319, main.py:44-45): points in pixels, speeds in pixels per second."""
 
     human_table_px: list = param([210.0, 340.0], ListOf(FINITE, 2, 2), "the human's table, [x, y] px")
     robot_table_px: list = param([210.0, 500.0], ListOf(FINITE, 2, 2), "the robot's table, [x, y] px")
@@ -470,7 +473,7 @@ class Sim2022Geometry:
     timing: str = param(
         "nominal", OneOf(("nominal", "as_run")),
         "nominal: both agents act in the planner's times; as_run: as the 2022 code's threads moved them "
-        "(SPEC §11.2): whole-second human legs in steps, carrying 1.5x slower, the robot in fixed pixel steps",
+        "(the 2022 geometry, visualhci.py:247-319, main.py:44-45): whole-second human legs in steps, carrying 1.5x slower, the robot in fixed pixel steps",
     )
     step_s: float = param(0.064, POSITIVE, "one motion step of the 2022 code (time_step), s")
     carry_step_s: float = param(0.096, POSITIVE, "a human carrying step in its fast mode (time_step / 10 * rfast), s")
@@ -485,10 +488,10 @@ class Sim2022Geometry:
 
 @dataclass
 class ScenarioConfig:
-    """The world and task (SPEC §2, §11): pattern, tables, distances, stocks."""
+    """The world and task (the kitting room, paper §IV-A, §11): pattern, tables, distances, stocks."""
 
-    name: str = param("kitting", OneOf(WORLDS), "the world: kitting = the user-study room (SPEC §2-3); "
-                      "sim2022 = the paper's simulation world (SPEC §11)")
+    name: str = param("kitting", OneOf(WORLDS), "the world: kitting = the user-study room (the kitting task, paper §IV-A); "
+                      "sim2022 = the paper's simulation world (the 2022 simulator)")
     pattern: str = param("B", Text("a pattern of scenario.patterns_file (kitting); sim2022: 'sim2022'", ("Z",)),
                          "the kitting pattern to build")
     patterns_file: str = param("", PathTo("file", empty="the study's patterns.json shipped in the package"),
@@ -507,7 +510,7 @@ class ScenarioConfig:
                                "round-trip walking distance per block, m, by human table (the study's travel logs)")
     robot_trip_m: dict = param({"RT1": 4.0, "RT2": 12.0}, MapOf(POSITIVE),
                                "round-trip travel distance per block, m, by robot table (the study's travel logs)")
-    d_handle_m: float = param(6.0, NONNEG, "equivalent distance of picking, scanning and placing, m (calibrated, SPEC §2)")
+    d_handle_m: float = param(6.0, NONNEG, "equivalent distance of picking, scanning and placing, m (calibrated, the kitting room (paper §IV-A))")
     human_stock: int = param(10, Int(0), "blocks of each color on the human's tables (shared_stock: on the one table)")
     robot_stock: int = param(8, Int(0), "blocks of each color on the robot's tables")
     shared_stock: bool = param(False, BOOL, "one table that both agents take from (sim2022); "
@@ -518,13 +521,13 @@ class ScenarioConfig:
         "20 subtasks is this multiple of the human's at the planner's speed",
     )
     release_on_selection: bool = param(
-        False, BOOL, "precedence of the 2022 world (SPEC §11.3): a spot counts as done for its chain successor once "
+        False, BOOL, "precedence of the 2022 world (the 2022 human, human.py:162-345): a spot counts as done for its chain successor once "
         "an agent has taken it (block in hand), not only once its block is placed",
     )
-    # The 2022 code marks a correction finished when the robot selects it (robot.py:371, SPEC §11.4.6).
+    # The 2022 code marks a correction finished when the robot selects it (robot.py:371, the 2022 acting rule (robot.py:294-417)).
     release_correction_on_start: bool = param(
         False, BOOL, "a spot whose wrong block the robot removes (R3) is free for the human from the return's "
-        "start, not only from its end (the 2022 code, SPEC §11.4.6); the robot carries back the block it went for",
+        "start, not only from its end (the 2022 code, the 2022 acting rule (robot.py:294-417)); the robot carries back the block it went for",
     )
     sim2022: Sim2022Geometry = field(default_factory=Sim2022Geometry)
 
@@ -541,7 +544,7 @@ class DriftConfig:
 
 @dataclass
 class HumanConfig:
-    """The synthetic human of the simulation study (SPEC §4)."""
+    """The synthetic human of the simulation study (the paper's synthetic human, §VI)."""
 
     p_follow: float = param(0.6, PROB, "preference to follow the robot's assignments (P_follow)")
     p_error: float = param(0.1, PROB, "probability that a placement is wrong (P_error)")
@@ -557,7 +560,7 @@ class HumanConfig:
     assign_time_s: float = param(2.0, NONNEG, "tablet time of an assignment to the robot (H2), s")
     reject_time_s: float = param(5.0, NONNEG, "extra effort of rejecting a robot assignment (H6), s")
     policy: str = param("spec", OneOf(("spec", "sim2022")),
-                        "spec: the decision procedure of SPEC §4; sim2022: the 2022 reference human of SPEC §11.3")
+                        "spec: the decision procedure of the paper's synthetic human (§VI); sim2022: the 2022 reference human (human.py:162-345)")
     cascade: bool = param(True, BOOL, "sim2022: an erring human may place on top of an uncorrected wrong block")
     take_back: bool = param(True, BOOL, "sim2022: with nothing else to do, take back a tray block "
                             "(a wrong one: double error)")
@@ -566,7 +569,7 @@ class HumanConfig:
 
 @dataclass
 class RobotConfig:
-    """The robot's physical action times (SPEC §2)."""
+    """The robot's physical action times (the kitting room, paper §IV-A)."""
 
     durations: str = param("nominal", OneOf(("nominal", "measured")),
                            "the simulated robot's action times: the planner's (nominal_s) or the real robot's (measured_s)")
@@ -588,7 +591,7 @@ class RobotConfig:
 
 @dataclass
 class EstimatorConfig:
-    """The robot's belief update (SPEC §5)."""
+    """The robot's belief update (the paper's belief updates, §IV-B)."""
 
     grid_f: int = param(11, Int(2, MAX_GRID), "grid points of the belief over P_follow")
     grid_e: int = param(11, Int(2, MAX_GRID), "grid points of the belief over P_error")
@@ -618,7 +621,7 @@ class EstimatorConfig:
 
 @dataclass
 class PlannerConfig:
-    """Planner variant (SPEC §6)."""
+    """Planner variant (the paper's planner, §IV-B)."""
 
     name: str = param("adaptive", OneOf(PLANNERS), "the planner; its beliefs (adaptive, fixed_p_f, fixed_p_e) "
                       "must be the name's: choose another with planner=NAME")
@@ -637,7 +640,7 @@ class PlannerConfig:
                             "(block in hand)")
     robot_switch: str = param(
         "cv", OneOf(ROBOT_SWITCH), "robot-side switching penalty of a spot assigned to the human: cv = c_v "
-        "(SPEC §6); tr_pf = t_r * p_f (the 2022 reference, SPEC §11.4.3)",
+        "(the paper's planner, §IV-B); tr_pf = t_r * p_f (the 2022 reference, the 2022 allocation (planner.py:129-246))",
     )
     correction_load: bool = param(True, BOOL, "pending corrections add their return times to the robot's load")
     assign_when: str = param(
@@ -660,8 +663,14 @@ class PlannerConfig:
         "every startable spot, those assigned to the human too; fallback = without the spots assigned to the "
         "human unless U holds no other (the 2022 code, planner.py:141-147, 207-213; sim2022's default)",
     )
+    schedule_lags: str = param(
+        "none", OneOf(SCHEDULE_LAGS), "the scheduling model's timing rules: none = a placement may start as soon "
+        "as its bounds allow; code2022 = the 2022 scheduler's: the human starts no earlier than 3 s from now, a "
+        "newly assigned subtask no earlier than 4 s after its chain predecessor starts (a 2 s assignment that "
+        "itself starts 2 s after it; docs/model.md)",
+    )
     fixed_allocation: str = param(
-        "spec", OneOf(FIXED_ALLOCATION), "the allocation of a non-adaptive planner: spec = SPEC §6's costs with the "
+        "spec", OneOf(FIXED_ALLOCATION), "the allocation of a non-adaptive planner: spec = the paper's allocation costs (§IV-B) with the "
         "fixed p_f, p_e; reference = the 2022 code's non-adaptive block (t_h; t_r (1 + x_human); its error term "
         "times a literal 0, so nonadaptive_e0 and nonadaptive_e035 plan alike); reference_pe = that block with "
         "its error term p_e c_e at the planner's fixed p_e (0 or 0.35, as the paper describes the two planners)",
@@ -702,7 +711,7 @@ class SolverConfig:
 
 @dataclass
 class DynamicsConfig:
-    """Which dynamics backend advances the episodes (SPEC §8)."""
+    """Which dynamics backend advances the episodes (docs/mjx.md)."""
 
     name: str = param("event", OneOf(("event", "mjx")), "the backend: event = closed-form action times; "
                       "mjx = both agents stepped in the MuJoCo/MJX room")
@@ -751,10 +760,10 @@ class PopulationConfig:
                                       "(calibrated by simulation, docs/study.md); 0: as measured")
     start_delay: bool = param(False, BOOL, "kind=study: each simulated human makes its first decision as long "
                               "after the start as its real session's human did (fit.session_rates start_delay_s); "
-                              "false: at t = 0 (SPEC §7)")
+                              "false: at t = 0 (the paper's algorithm, §III-D)")
     think_time: bool = param(False, BOOL, "kind=study: each simulated human chooses an own placement no sooner "
                              "than its real session's think time (fit.session_rates think_s) after its previous "
-                             "action ended, free meanwhile; false: at once (SPEC §4); event dynamics only")
+                             "action ended, free meanwhile; false: at once (the paper's synthetic human, §VI); event dynamics only")
     held_out_folds: Optional[int] = param(None, Maybe(Int(2, MAX_FOLDS), "no held-out check"),
                                           "kind=study: also check on k held-out folds of the participants "
                                           "(fold = index mod k by id): humans fitted and the shift calibrated "
@@ -763,7 +772,7 @@ class PopulationConfig:
 
 @dataclass
 class StudyConfig:
-    """The grid of the paper's simulation study (SPEC §10)."""
+    """The grid of the paper's simulation study (the paper's Tables III-IV, §VI)."""
 
     p_follow: list = param([0.3, 0.6, 0.9], ListOf(PROB, 1), "hrcsim study: the P_follow levels")
     p_error: list = param([0.1, 0.4, 0.8], ListOf(PROB, 1), "hrcsim study: the P_error levels")

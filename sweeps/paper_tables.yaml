@@ -1,5 +1,5 @@
 # The paper's simulation study (Tables III and IV) in the paper's own simulation
-# world (scenario=sim2022, SPEC §11): 3 P_follow x 3 P_error humans, each met by
+# world (scenario=sim2022, the 2022 simulator): 3 P_follow x 3 P_error humans, each met by
 # the adaptive planner and both non-adaptive ones: 27 cells.
 #
 #   hrcsim sweep sweeps/paper_tables.yaml n_humans=1000 dynamics=event out=results/sweeps/paper_tables

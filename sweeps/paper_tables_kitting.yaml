@@ -1,5 +1,5 @@
 # The grid of the paper's Tables III and IV in the user-study room (scenario=kitting,
-# SPEC §2-3): the world of the real participants, with its much slower robot. Set
+# The kitting task (paper §IV-A)): the world of the real participants, with its much slower robot. Set
 # beside sweeps/paper_tables.yaml (the paper's own simulation world) to see what the
 # world does to the findings.
 #

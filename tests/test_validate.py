@@ -1,4 +1,4 @@
-"""Config validation: every bad value is refused with its key, good ones pass (SPEC §7 reliability)."""
+"""Config validation: every bad value is refused with its key, good ones pass."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 <!--
-  The study room of the kitting scenario (hrcsim SPEC 2 and 8), default layout.
+  The study room of the kitting scenario (paper §IV-A; docs/mjx.md), default layout.
 
   Frame: metres, z up. The tape runs along y = 0: the human works at y > 0,
   the robot at y < 0, the shared-area table (SA) straddles the tape at the

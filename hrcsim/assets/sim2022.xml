@@ -1,5 +1,5 @@
 <!--
-  The paper's 2022 simulation world (hrcsim SPEC 11.2) as a MuJoCo scene.
+  The paper's 2022 simulation world (visualhci.py:247-319, main.py:44-45 of the 2022 simulator) as a MuJoCo scene.
 
   Frame: metres, z up, from the 2022 canvas (1700 x 900 px, y pointing down)
   by x = 0.006 px_x, y = 0.006 (900 - px_y): 1 px = scenario.sim2022.m_per_px

@@ -3,7 +3,7 @@ defaults:
   - run_schema
   - human: cell
   - planner: adaptive
-  - dynamics: mjx  # SPEC §8 default; dynamics=event is the fast cross-check
+  - dynamics: mjx  # docs/mjx.md default; dynamics=event is the fast cross-check
   - solver: cpsat
   - population: cell
   # The world last: scenario=sim2022 also sets human, robot, estimator and planner keys.

@@ -20,11 +20,11 @@ steps.
 In the 2022 simulation world (``scenario.name=sim2022``) the robot's home is
 its table and the human's is its own table beside it: the human cannot get
 back to its table while the busy robot is near its own (the table
-exclusion, SPEC §11.2). The same red-light intervals carry that rule: the
+exclusion, the 2022 geometry (visualhci.py:247-319, main.py:44-45)). The same red-light intervals carry that rule: the
 robot is near its table for ``scenario.robot_zone_s`` at the start and at
 the end of each trip (no dwell there), with nominal times otherwise.
 
-With ``robot.plan_time_s`` > 0 (SPEC §11.2, event only) the robot plans in
+With ``robot.plan_time_s`` > 0 (the 2022 geometry, visualhci.py:247-319, main.py:44-45, event only) the robot plans in
 simulated time: it stands at home that long before each action.
 """
 
@@ -72,7 +72,7 @@ class EventDynamics(base.Dynamics):
         if scenario.robot_zone_s is not None:  # sim2022: the table exclusion, nominal motion
             self.table_zone = jnp.asarray(scenario.robot_zone_s, jnp.float32)
             self.sa_dwell = 0.0
-            self.kinematics = "nominal"  # the 2022 world has no servo transients
+            self.kinematics = "nominal"  # The 2022 world has no servo transients
         elif self.kinematics == "room":
             room = room_lib.load()
             self.human_tau = float(room.tau[room_lib.HUMAN])

@@ -18,7 +18,7 @@ Two worlds (``scenario.name``), two scenes. The kitting room
 and the robot from RT1/RT2 by the block's color, a returned block goes to the
 conveyor, and the red light is on while the busy robot is within
 ``dynamics.red_light_zone_m`` of its SA stand. The 2022 simulation world
-(``sim2022.xml``, SPEC §11.2): home is each agent's table T, every trip goes
+(``sim2022.xml``, the 2022 geometry (visualhci.py:247-319, main.py:44-45)): home is each agent's table T, every trip goes
 to the stand point of the spot's workspace W1..W4 (placing and returning a
 wrong block alike), the robot drives at ``scenario.robot_speed_mps`` and
 dwells at the workspace for what its action time leaves (no SA dwell), and

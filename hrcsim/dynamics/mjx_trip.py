@@ -1,4 +1,4 @@
-"""One agent's trip through the room, simulated with MJX (SPEC §8).
+"""One agent's trip through the room, simulated with MJX (docs/mjx.md).
 
 ``trip`` drives one agent (human or robot base) along a polyline of
 waypoints with a proportional velocity controller capped at a speed, one

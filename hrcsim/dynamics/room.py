@@ -1,4 +1,4 @@
-"""The MuJoCo scenes of the two worlds, host side (SPEC §2, §8, §11.2).
+"""The MuJoCo scenes of the two worlds, host side (the kitting room, paper §IV-A, §8, §11.2).
 
 ``load()`` compiles ``hrcsim/assets/room.xml`` (the kitting room) once, and
 ``load_world("sim2022")`` compiles ``hrcsim/assets/sim2022.xml`` (the 2022
@@ -40,7 +40,7 @@ AGENT_BODY_GEOM = ("h_body", "r_base")  # the geom whose radius is the agent's f
 PLACES = (("HT1", "HT2"), ("RT1", "RT2", "conveyor"))
 SA = "SA"
 HOME_KEY = "home"  # keyframe with both agents at their home stand points
-# The 2022 simulation world (SPEC §11.2): home is each agent's table T, the places are the four
+# The 2022 simulation world (the 2022 geometry, visualhci.py:247-319, main.py:44-45): home is each agent's table T, the places are the four
 # workspaces (a spot's workspace is spot // 5, for placing and for returning a wrong block alike).
 SIM2022_HOME = "T"
 SIM2022_PLACES = (("W1", "W2", "W3", "W4"), ("W1", "W2", "W3", "W4"))
@@ -53,8 +53,8 @@ N_SPOTS = 20
 COLOR_MATERIALS = ("green", "orange", "pink", "blue")  # order of hrcsim.model.task.COLORS
 MAX_WAYPOINTS = 4  # padded length of a leg's waypoint array (straight legs use 1)
 
-# SPEC §2 round trips per block (m), which the default layout must give.
-SPEC_ROUND_TRIP_M = {
+# The kitting room (paper §IV-A) round trips per block (m), which the default layout must give.
+ROOM_ROUND_TRIP_M = {
     (HUMAN, "HT1"): 7.0,
     (HUMAN, "HT2"): 17.0,
     (ROBOT, "RT1"): 4.0,
@@ -62,7 +62,7 @@ SPEC_ROUND_TRIP_M = {
     (ROBOT, "conveyor"): 4.0,  # a returned block costs the near-table trip (as in dynamics.event)
 }
 
-# Default speed caps (m/s). Human: SPEC §2 nominal walking speed (per synthetic
+# Default speed caps (m/s). Human: the kitting room (paper §IV-A) nominal walking speed (per synthetic
 # human in practice). Robot: the study planner's robot times differ by
 # 75 - 55 = 20 s between far and near tables whose round trips differ by
 # 12 - 4 = 8 m, i.e. 0.4 m/s of base travel (the measured times, 158 - 140 s,

@@ -1,4 +1,4 @@
-"""The scenario's action times, as both backends draw them (SPEC §2, §8).
+"""The scenario's action times, as both backends draw them (the kitting room, paper §IV-A, §8).
 
 Human physical actions last (round trip + handling distance) / speed;
 tablet actions last their configured times; robot actions last the

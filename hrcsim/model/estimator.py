@@ -1,4 +1,4 @@
-"""The robot's belief over the human's following preference and error-proneness (SPEC §5).
+"""The robot's belief over the human's following preference and error-proneness (the paper's belief updates, §IV-B).
 
 Two discrete beliefs on evenly spaced grids over [0, 1]: ``b_f`` over alpha_f
 (0 = prefers to lead, 1 = prefers to follow) and ``b_e`` over alpha_e
@@ -130,7 +130,7 @@ def follow_class(follows, assigns, wrong_assign=False, wrong_assign_class=F_ASSI
 
 
 def follow_observed(cls, pending_before):
-    """Whether an action of class ``cls`` is a following observation (SPEC §5).
+    """Whether an action of class ``cls`` is a following observation (the paper's belief updates, §IV-B).
 
     An action counts while assignments were pending before it (robot to
     human, or human to robot); an assignment to the robot is itself pending,

@@ -1,4 +1,4 @@
-"""The synthetic human, as pure JAX policies: SPEC §4 (``decide``) and the 2022 reference (``decide_sim2022``).
+"""The synthetic human, as pure JAX policies: the paper's synthetic human (§VI) (``decide``) and the 2022 reference (``decide_sim2022``).
 
 Each policy is written for one human and one decision point; the engine
 vmaps it. It only chooses: what the choice does to the task is applied by
@@ -28,11 +28,11 @@ class HumanParams(NamedTuple):
     # of the episode, later while the robot has no human-assigned subtask waiting, while it has one]
     # (the study human, docs/study.md).
     p_assign: jax.Array
-    # Time of the human's first decision, s after the episode's start (0 in SPEC; the study
+    # Time of the human's first decision, s after the episode's start (0 for the paper's human; the study
     # population's measured start delay, docs/study.md). Until then nobody acts.
     start_s: jax.Array
     # Decision latency, s: an own placement (H1) is chosen no sooner than this after the human's
-    # previous action ended; it is free meanwhile (0 in SPEC; the study population's fitted
+    # previous action ended; it is free meanwhile (0 for the paper's human; the study population's fitted
     # think time, docs/study.md).
     think_s: jax.Array
 
@@ -185,7 +185,7 @@ def decide_sim2022(
     human_stock,
     pred_misplaced,
 ) -> Choice:
-    """One decision of the 2022 reference human (SPEC §11.3).
+    """One decision of the 2022 reference human (human.py:162-345).
 
     ``available`` marks empty spots nobody works on whose predecessor holds a
     block; ``pred_misplaced`` marks spots whose predecessor holds a wrong

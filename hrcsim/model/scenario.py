@@ -1,4 +1,4 @@
-"""The world as static host-side arrays: the kitting room (SPEC §2) or the 2022 simulation (SPEC §11).
+"""The world as static host-side arrays: the kitting room (the kitting room, paper §IV-A) or the 2022 simulation (the 2022 simulator).
 
 A ``Scenario`` is built once from the config and never changes during a run:
 the pattern's color per spot, where each agent fetches what, round-trip
@@ -130,7 +130,7 @@ def with_time_ratio(scen: Scenario, ratio: float, human_speed: float = 1.2) -> S
 
 
 def _sim2022(cfg) -> Scenario:
-    """The paper's 2022 simulation world (SPEC §11): durations by workspace, one shared table."""
+    """The paper's 2022 simulation world (the 2022 simulator): durations by workspace, one shared table."""
     g = cfg.sim2022
     colors = np.asarray([task.COLORS.index(c) for ws in g.colors for c in ws], dtype=np.int32)
     ws = np.arange(task.N_SPOTS) // task.SPOTS_PER_WORKSPACE
@@ -187,7 +187,7 @@ def _sim2022(cfg) -> Scenario:
 
 
 def _kitting(scenario_cfg, robot_cfg) -> Scenario:
-    """The user-study room (SPEC §2): durations by the table each color comes from."""
+    """The user-study room (the kitting room, paper §IV-A): durations by the table each color comes from."""
     patterns = load_patterns(scenario_cfg.patterns_file)
     if scenario_cfg.pattern not in patterns:
         raise ValueError(

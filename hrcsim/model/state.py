@@ -1,4 +1,4 @@
-"""The state of one collaboration as the jitted engine carries it (SPEC §7).
+"""The state of one collaboration as the jitted engine carries it (the paper's algorithm, §III-D).
 
 Pytrees of one episode (the engine vmaps them over the batch): its inputs
 (``EpisodeParams``), the counts of the episode table (``Counters``), what the

@@ -17,7 +17,7 @@ N_SPOTS = N_WORKSPACES * SPOTS_PER_WORKSPACE
 COLORS = ("green", "orange", "pink", "blue")
 N_COLORS = len(COLORS)
 
-# Subtask states (SPEC §2).
+# Subtask states (the kitting room, paper §IV-A).
 INITIAL = 0
 ASSIGNED_HUMAN = 1  # the robot assigned it to the human (R2)
 ASSIGNED_ROBOT_CORRECT = 2  # the human assigned it to the robot naming the right color (H2)
@@ -38,13 +38,13 @@ BUSY_NONE = 0
 BUSY_HUMAN = 1
 BUSY_ROBOT = 2
 
-# Robot physical actions a plan can start (SPEC §3 codes).
+# Robot physical actions a plan can start (the agents' actions, paper §IV-A codes).
 R_NONE = 0  # wait
 R_DO = 1  # R1: place a block itself (also on a spot it had assigned to the human)
 R_RETURN = 3  # R3: return a wrong block from the shared area
 R_DO_ASSIGNED = 4  # R4: do a correct subtask the human assigned
 
-# Human actions (SPEC §3 codes); 0 = none / waiting.
+# Human actions (the agents' actions, paper §IV-A codes); 0 = none / waiting.
 H_NONE = 0
 H_DO = 1
 H_ASSIGN = 2
@@ -52,7 +52,7 @@ H_RETURN = 3
 H_DO_ASSIGNED = 4
 H_REJECT = 6
 
-# Classes of following observations (SPEC §5); 0 = empty history slot.
+# Classes of following observations (the paper's belief updates, §IV-B); 0 = empty history slot.
 F_ASSIGN = 1  # F1: assigned a subtask to the robot (leading)
 F_FOLLOW = 2  # F2: did a robot-assigned subtask (following)
 F_OTHER = 3  # F3: did something else while assignments were pending (leading)

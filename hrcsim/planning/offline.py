@@ -1,4 +1,4 @@
-"""Offline allocation and the calibration of the human's handling distance (SPEC §2).
+"""Offline allocation and the calibration of the human's handling distance (the kitting room, paper §IV-A).
 
 Ignoring following preference and errors, the best split of the 20 spots
 between a human walking at a given speed and the robot is a small
@@ -22,7 +22,7 @@ from hrcsim.model import scenario as scenario_mod
 from hrcsim.model import task
 from hrcsim.config import RobotConfig, ScenarioConfig
 
-# The study's offline result (SPEC §2): robot share by color at each human speed (m/s).
+# The study's offline result (the kitting room, paper §IV-A): robot share by color at each human speed (m/s).
 CALIBRATION_TARGETS = {1.2: {"pink": 4}, 0.7: {"pink": 5, "green": 1}}
 
 OFFLINE_WORKERS = 8  # CP-SAT threads of the offline solve (several times faster than one here)
@@ -69,7 +69,7 @@ def offline_allocation(
     m.add_max_equality(makespan, end)
     human_time = sum(int(th[i]) * human[i] for i in range(task.N_SPOTS))
     robot_time = sum(int(tr[i]) * human[i].Not() for i in range(task.N_SPOTS))
-    # Lexicographic: makespan, then total human time (SPEC §2), then total
+    # Lexicographic: makespan, then total human time (the kitting room, paper §IV-A), then total
     # robot time, which separates colors of equal human time (pink / blue,
     # green / orange) so that the color counts do not depend on the search.
     w_human = int(tr.sum()) + 1

@@ -1,4 +1,4 @@
-"""Host-side robot planner: CP-SAT allocation, then CP-SAT scheduling (SPEC §6).
+"""Host-side robot planner: CP-SAT allocation, then CP-SAT scheduling (the paper's planner, §IV-B).
 
 Each time the robot is idle the episode engine hands the planner a
 ``Decision`` (plain numpy arrays: spot states, who is busy where, the
@@ -46,7 +46,8 @@ import numpy as np
 from ortools.sat.python import cp_model
 
 from hrcsim.config import (ALLOCATIONS, ASSIGN_WHEN, BUILDS, FIRST_ACTION, FIXED_ALLOCATION,  # noqa: F401
-                           KEEP_ONE_ASSIGNED, KEEP_STARTABLE, ROBOT_SWITCH, STARTABLE_TIES)
+                           KEEP_ONE_ASSIGNED, KEEP_STARTABLE, ROBOT_SWITCH, SCHEDULE_LAGS,
+                           STARTABLE_TIES)
 from hrcsim.model import task
 
 STATUS_OPTIMAL = "optimal"
@@ -63,6 +64,13 @@ CANON_DECIMALS = 9  # rounding of probabilities and cost constants in the cache 
 # costs more than it prunes there (measured: p99 of a schedule solve 47 ms
 # with it, 8 ms without; same optima); the allocation keeps the default.
 SCHEDULE_LINEARIZATION_LEVEL = 0
+# planner.schedule_lags=code2022, the 2022 scheduler's timing (lead-follow-cobot-simulation at 74a1c57):
+LAG2022_HUMAN_START_S = 3.0  # a human subtask's start is at least 3 (planner.py:261, lowBound=3)
+LAG2022_ASSIGN_S = 2.0  # the assignment subtask: it lasts 2 s (tasks.py:193) and starts 2 s after the spot's
+#                         chain predecessor starts (tasks.py:191; planner.py:306-307), the spot after it (:298)
+# Not taken: its integer starts (planner.py:259-263, LpInteger). As a CP-SAT domain of whole seconds they
+# made a decision about 20 times slower (3.3 -> 67 ms on benchmarks/data/sample_decisions.npz); they move a
+# start by under a second.
 # Set on both models: symmetry detection and probing find nothing to use in
 # models this small and cost about a tenth of a solve (benchmarks/README.md).
 SEARCH_PARAMS = {"symmetry_level": 0, "cp_model_probing_level": 0}
@@ -140,13 +148,15 @@ class Rules:
     first_action: str = "shortest"
     startable_ties: str = "solver"
     keep_one_assigned: str = "include"
+    schedule_lags: str = "none"
 
     def key(self) -> bytes:
         return (f"{KEEP_STARTABLE.index(self.keep_startable)}{int(self.preassign)}"
                 f"{ROBOT_SWITCH.index(self.robot_switch)}{int(self.correction_load)}"
                 f"{ASSIGN_WHEN.index(self.assign_when)}{self.assign_lag_s!r}{int(self.release_on_selection)}"
                 f"{int(self.reference_fixed)}{int(self.reference_error)}{FIRST_ACTION.index(self.first_action)}"
-                f"{STARTABLE_TIES.index(self.startable_ties)}{KEEP_ONE_ASSIGNED.index(self.keep_one_assigned)}").encode()
+                f"{STARTABLE_TIES.index(self.startable_ties)}{KEEP_ONE_ASSIGNED.index(self.keep_one_assigned)}"
+                f"{SCHEDULE_LAGS.index(self.schedule_lags)}").encode()
 
 
 DEFAULT_RULES = Rules()
@@ -166,6 +176,7 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         first_action=str(planner_cfg.first_action),
         startable_ties=str(planner_cfg.startable_ties),
         keep_one_assigned=str(planner_cfg.keep_one_assigned),
+        schedule_lags=str(planner_cfg.schedule_lags),
     )
     if r.assign_when not in ASSIGN_WHEN:
         raise ValueError(f"planner.assign_when={r.assign_when!r}: allowed: {list(ASSIGN_WHEN)}")
@@ -179,6 +190,8 @@ def rules_from_config(planner_cfg, release_on_selection: bool = False) -> Rules:
         raise ValueError(f"planner.startable_ties={r.startable_ties!r}: allowed: {list(STARTABLE_TIES)}")
     if r.keep_one_assigned not in KEEP_ONE_ASSIGNED:
         raise ValueError(f"planner.keep_one_assigned={r.keep_one_assigned!r}: allowed: {list(KEEP_ONE_ASSIGNED)}")
+    if r.schedule_lags not in SCHEDULE_LAGS:
+        raise ValueError(f"planner.schedule_lags={r.schedule_lags!r}: allowed: {list(SCHEDULE_LAGS)}")
     return r
 
 
@@ -239,6 +252,8 @@ class Instance:
     dh: np.ndarray  # (20,) int human durations, scaled
     dr: np.ndarray  # (20,) int robot durations (and return durations), scaled
     busy_end: int  # end of the human's current physical action, scaled (0 if none)
+    human_start_min: int  # earliest start of a human placement, scaled (planner.schedule_lags)
+    assign_lead: int  # a newly assigned spot starts this long after its remaining predecessor starts, scaled
     robot_can: np.ndarray
     human_can: np.ndarray
     p_f: float
@@ -306,10 +321,11 @@ def prepare(d: Decision, scale: int) -> Instance:
     startable = in_i & robot_can & _REDO[st] & (pred_ready | (in_hand & rules.release_on_selection))
     pred_taken = in_hand & (rules.preassign or rules.release_on_selection)
     keep_one = startable
-    if rules.keep_one_assigned == "fallback":  # the 2022 code: U without the spots assigned to the human, if any
+    if rules.keep_one_assigned == "fallback":  # The 2022 code: U without the spots assigned to the human, if any
         unassigned = startable & (st != task.ASSIGNED_HUMAN)
         keep_one = unassigned if unassigned.any() else startable
     busy_end = int(np.rint(max(0.0, float(d.human_remaining)) * scale))
+    lags = rules.schedule_lags == "code2022"
     if human_busy.any():
         busy_end = max(1, busy_end)  # the action is not over at the decision time
     return Instance(
@@ -326,6 +342,8 @@ def prepare(d: Decision, scale: int) -> Instance:
         dh=_scaled(d.t_h, scale),
         dr=_scaled(d.t_r, scale),
         busy_end=busy_end,
+        human_start_min=int(round(LAG2022_HUMAN_START_S * scale)) if lags else 0,
+        assign_lead=int(round(2 * LAG2022_ASSIGN_S * scale)) if lags else 0,
         robot_can=robot_can,
         human_can=human_can,
         p_f=_canon(d.p_f),
@@ -399,7 +417,7 @@ def allocation_costs(inst: Instance, scale: int) -> tuple[np.ndarray, np.ndarray
     """
     x_robot = (inst.state == task.ASSIGNED_ROBOT_CORRECT).astype(float)
     x_human = (inst.state == task.ASSIGNED_HUMAN).astype(float)
-    if inst.rules.reference_fixed:  # the 2022 code's non-adaptive block: t_h; t_r (1 + x_human) (+ p_e c_e)
+    if inst.rules.reference_fixed:  # The 2022 code's non-adaptive block: t_h; t_r (1 + x_human) (+ p_e c_e)
         ch = inst.dh.astype(float)
         cr = inst.dr * (1.0 + x_human)
         if inst.rules.reference_error:  # the error term with the planner's belief, not the block's literal 0
@@ -407,7 +425,7 @@ def allocation_costs(inst: Instance, scale: int) -> tuple[np.ndarray, np.ndarray
         load = int(inst.dr[inst.corr].sum()) if inst.rules.correction_load else 0
         return ch.astype(np.int64), cr.astype(np.int64), load
     ch = np.rint(inst.dh * inst.p_f + scale * (inst.c_f * (1.0 - inst.p_f) + inst.c_v * x_robot))
-    if inst.rules.robot_switch == "tr_pf":  # the 2022 reference: t_r (1 + p_f x_human)
+    if inst.rules.robot_switch == "tr_pf":  # The 2022 reference: t_r (1 + p_f x_human)
         cr = np.rint(inst.dr * (1.0 + inst.p_f * x_human) + scale * inst.p_e * inst.c_e)
     else:
         cr = np.rint(inst.dr + scale * (inst.p_e * inst.c_e + inst.c_v * x_human))
@@ -563,6 +581,20 @@ def first_action_ties(inst: Instance, v: list) -> dict:
     return {k: int(inst.dr[k[1]]) * n + r for r, k in enumerate(v)}
 
 
+def schedule_horizon(inst: Instance, work: int) -> int:
+    """An upper bound on every time of the scheduling model: the human's busy end and earliest start,
+    then all the work."""
+    return inst.busy_end + inst.human_start_min + work
+
+
+def assign_leads(inst: Instance, alloc: Sequence[int]) -> list[tuple[int, int]]:
+    """(spot, predecessor) pairs of the 2022 assignment lag: each newly assigned spot whose chain
+    predecessor is still a remaining subtask (``assign_lead`` 0: none)."""
+    if inst.assign_lead == 0:
+        return []
+    return [(i, int(_PRED[i])) for i in alloc if _PRED[i] >= 0 and inst.in_i[_PRED[i]]]
+
+
 def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Schedule]:
     """Solve the scheduling model for allocation q; None when no schedule was found."""
     q = np.asarray(q)
@@ -572,12 +604,13 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     robot = [i for i in idx if q[i] == Q_ROBOT]
     alloc = [i for i in human if inst.state[i] != task.ASSIGNED_HUMAN]
     dur = {i: int(inst.dh[i] if q[i] == Q_HUMAN else inst.dr[i]) for i in idx}
-    horizon = inst.busy_end + sum(dur.values()) + int(inst.dr[corr].sum())
+    horizon = schedule_horizon(inst, sum(dur.values()) + int(inst.dr[corr].sum()))
 
     m = _Model()
+
     s, e, iv = {}, {}, {}
     for i in idx:
-        s[i] = m.new_int_var(0, horizon, f"s{i}")
+        s[i] = m.new_int_var(inst.human_start_min if q[i] == Q_HUMAN else 0, horizon, f"s{i}")
         e[i] = m.new_int_var(0, horizon, f"e{i}")
         iv[i] = m.new_interval_var(s[i], dur[i], e[i], f"t{i}")
     se, ee, ive = {}, {}, {}
@@ -601,6 +634,8 @@ def _schedule(inst: Instance, q: np.ndarray, params: SolveParams) -> Optional[Sc
     for i in idx:
         for b in ready(i):
             m.add(s[i] >= b)
+    for i, p in assign_leads(inst, alloc):
+        m.add(s[i] - s[p] >= inst.assign_lead)
 
     human_iv = [iv[i] for i in human]
     if inst.busy_end > 0:
@@ -753,7 +788,8 @@ def schedule_key(inst: Instance, q: np.ndarray) -> bytes:
     used = inst.in_i | inst.corr
     parts = (np.asarray(q, np.int8), inst.in_i, inst.corr, inst.human_busy, inst.startable, inst.pred_taken,
              np.asarray(inst.state, np.int8), np.where(used, inst.dh, 0), np.where(used, inst.dr, 0),
-             np.asarray([inst.busy_end, FIRST_ACTION.index(inst.rules.first_action)], np.int64))
+             np.asarray([inst.busy_end, FIRST_ACTION.index(inst.rules.first_action), inst.human_start_min,
+                         inst.assign_lead], np.int64))
     return b"".join(np.ascontiguousarray(x).tobytes() for x in parts)
 
 

@@ -307,7 +307,8 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
     robot = [i for i in idx if ql[i] == pm.Q_ROBOT]
     dur = {i: dh[i] if ql[i] == pm.Q_HUMAN else dr[i] for i in idx}
     busy_end = int(inst.busy_end)
-    horizon = busy_end + sum(dur.values()) + sum(dr[i] for i in corr)
+    horizon = pm.schedule_horizon(inst, sum(dur.values()) + sum(dr[i] for i in corr))
+    human_lo = inst.human_start_min
     release = inst.rules.release_on_selection
 
     p = cmh.CpModelProto()
@@ -320,7 +321,7 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
         for i in spots:
             k = len(variables)
             st[i], en[i] = k, k + 1
-            _add_var(variables, f"s{tag}{i}", 0, horizon)
+            _add_var(variables, f"s{tag}{i}", human_lo if tag == "" and ql[i] == pm.Q_HUMAN else 0, horizon)
             _add_var(variables, f"e{tag}{i}", 0, horizon)
             ivs[i] = len(cs)
             cs.append(_interval("t" + tag, i, k, d[i], k + 1))
@@ -345,6 +346,9 @@ def schedule_proto(inst: pm.Instance, q: np.ndarray):
                 cs.append(_precedence(s[i], b[1]))
             else:
                 cs.append(_linear({s[i]: 1}, b, INT_MAX))
+    alloc = [i for i in human if inst.state[i] != task.ASSIGNED_HUMAN]
+    for i, pr in pm.assign_leads(inst, alloc):
+        cs.append(_linear({s[i]: 1, s[pr]: -1}, inst.assign_lead, INT_MAX))
 
     human_iv = [iv[i] for i in human]
     if busy_end > 0:

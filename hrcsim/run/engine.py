@@ -1,4 +1,4 @@
-"""The episode engine: a batch of collaborations advanced in rounds (SPEC §7).
+"""The episode engine: a batch of collaborations advanced in rounds (the paper's algorithm, §III-D).
 
 Each round, one jitted ``advance`` runs every unfinished episode forward,
 event by event, until it waits for a robot decision (or ends). The host then
@@ -153,7 +153,7 @@ class Engine:
         busy = (idx == robot_busy) | (idx == self._human_busy_spot(s))
         pred = jnp.maximum(self.pred, 0)
         pred_ok = (self.pred < 0) | (s.spot_block[pred] >= 0)
-        if self.release_on_selection:  # the 2022 code's precedence: a started predecessor counts as done
+        if self.release_on_selection:  # The 2022 code's precedence: a started predecessor counts as done
             pred_ok = pred_ok | ((self.pred >= 0) & (self.pred == robot_busy))
         return (s.spot_block < 0) & ~busy & pred_ok
 
@@ -245,7 +245,7 @@ class Engine:
         return jax.tree_util.tree_map(lambda a, b: jnp.where(thinks, a, b), thinking, decided)
 
     def follow_observation(self, s: EpisodeState, act, wrong, real_choice, adaptive):
-        """(class, observed) of the human action ``act`` chosen in state ``s`` (SPEC §5).
+        """(class, observed) of the human action ``act`` chosen in state ``s`` (the paper's belief updates, §IV-B).
 
         The robot learns from real choices only; whether an action counts
         (``estimator.follow_observed``) is the same rule the replay of the real
@@ -467,7 +467,7 @@ class Engine:
         log, n_log = _log_rows(s.log, s.n_log, rows, jnp.concatenate([reject, assign]))
         start = has & physical
         ret_start = start & (action == task.R_RETURN)
-        if self.release_correction:  # the 2022 code: the correction counts as done once selected
+        if self.release_correction:  # The 2022 code: the correction counts as done once selected
             spot_block = jnp.where((idx == sp) & ret_start, -1, s.spot_block)
             state = jnp.where((idx == sp) & ret_start, task.INITIAL, state)
         else:

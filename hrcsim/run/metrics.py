@@ -1,4 +1,4 @@
-"""Per-episode records (SPEC §9) from the final batched episode states.
+"""Per-episode records (docs/model.md, Outputs) from the final batched episode states.
 
 One row per episode; column names are a stable interface for other tools
 (``p_follow``, ``p_error``, ``planner``, ``seed``, ``status``, ``makespan``,

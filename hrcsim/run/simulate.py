@@ -1,6 +1,6 @@
 """Run a population of episodes to the end and collect one record per episode.
 
-The host loop of SPEC §7: per batch, rounds of (jitted advance) -> (one
+The host loop of the paper's algorithm (§III-D): per batch, rounds of (jitted advance) -> (one
 transfer of the pending decisions) -> (CP-SAT planning on the host) ->
 (jitted write-back) until every episode has ended. The batches of a run are
 equal (the last one is padded by less than one row per batch) so the round

@@ -1,7 +1,7 @@
 """A synthetic-human population fitted to the real study (``population=study``).
 
 Per session, the logs give empirical counterparts of the parameters of the
-synthetic human (SPEC §4):
+synthetic human (the paper's synthetic human, §VI):
 
 * ``p_follow``: of the human's decisions taken while a robot assignment was
   pending, the fraction that were following (doing an assigned subtask).
@@ -10,9 +10,9 @@ synthetic human (SPEC §4):
   see ``decision_times``.
 * ``assign_rate``: of the human's own moves (placements it chose and
   assignments it made), the fraction that were assignments to the robot;
-  SPEC §4 ties this to p_follow through g(p) (``ASSIGN_POLY``).
+  the paper's synthetic human (§VI) ties this to p_follow through g(p) (``ASSIGN_POLY``).
 * ``p_error``: wrong placements plus wrong-color assignments per own move
-  (SPEC §4's error applies to own moves; removing a correct block, which the
+  (the paper's synthetic human, §VI's error applies to own moves; removing a correct block, which the
   model has no action for, is reported separately as ``remove_rate``).
 * ``speed``: an effective walking speed from the logged round-trip distances
   and the time since the human's previous event; see ``session_speed``.
@@ -20,10 +20,10 @@ synthetic human (SPEC §4):
   median over the session's own placements (not its first event) of the time
   from the human's previous event beyond the walk at the session's speed
   (``session_think``); the real humans spent a median 21 s (dev) there, the
-  SPEC human none.
+  paper's synthetic human none.
 * ``start_delay_s``: when the human made its first decision, from the
   session's start (its first event's ``decision_times``): the participants
-  took a median 138 s (dev) before their first action, which the SPEC
+  took a median 138 s (dev) before their first action, which the paper's
   episode, starting with a decision at t = 0, lacks.
 
 ``sample_humans`` resamples whole sessions of a pattern (keeping the
@@ -38,13 +38,13 @@ import pandas as pd
 from hrcsim.userstudy.oep import oep
 from hrcsim.userstudy.data import PATTERNS, StudyFrames
 
-# SPEC §4: g(p) = 0.3636 p^2 - 1.356 p + 0.9982 (the 2022 reference model).
+# The paper's synthetic human (§VI): g(p) = 0.3636 p^2 - 1.356 p + 0.9982 (the 2022 reference model).
 ASSIGN_POLY = (0.3636, -1.356, 0.9982)
-D_HANDLE_M = 6.0  # picking, scanning and placing as an equivalent distance (SPEC §2 calibration)
+D_HANDLE_M = 6.0  # picking, scanning and placing as an equivalent distance (the kitting room, paper §IV-A calibration)
 # Time of an assignment to the robot, from the human's previous event: the dev sessions'
 # median (``assign_gap_s``); population/study.yaml sets human.assign_time_s to the same.
 ASSIGN_TIME_S = 28.6
-NOMINAL_SPEED = 1.2  # m/s, the planner's nominal human speed (SPEC §2)
+NOMINAL_SPEED = 1.2  # m/s, the planner's nominal human speed (the kitting room, paper §IV-A)
 # The human's event gaps hold walking plus deciding, waiting at the red light
 # and idling; the fast end of the per-event speeds approximates pure work.
 SPEED_QUANTILE = 0.8
@@ -97,7 +97,7 @@ def robot_action_means(frames: StudyFrames) -> dict:
 
 
 def g_assign(p_follow) -> np.ndarray:
-    """SPEC §4's probability that an own move is an assignment to the robot."""
+    """The paper's synthetic human's (§VI) probability that an own move is an assignment to the robot."""
     return np.polyval(ASSIGN_POLY, np.asarray(p_follow, dtype=float))
 
 

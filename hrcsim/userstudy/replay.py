@@ -43,7 +43,7 @@ STUDY_EPS = 1e-3
 STUDY_EMPTY_LEAD = 0.95  # planner.py from 2023-06-01 on
 STUDY_EMPTY_LEAD_EARLY = 0.9  # sessions run before that change
 STUDY_CHANGE_DATE = "2023-06-01"  # planner.py's last change (README §5)
-# Skew-normal kernel of alpha_e (README §5, SPEC §5).
+# Skew-normal kernel of alpha_e (README §5, the paper's belief updates (§IV-B)).
 STUDY_SN_SCALE = 0.1
 STUDY_SN_SHAPE = 0.1
 STUDY_SN_LOC_CAP = 1.1

@@ -135,7 +135,7 @@ def test_bad_dynamics_values_are_rejected(key, value):
 
 @pytest.mark.slow
 def test_mjx_and_event_agree_on_errors_and_assignments():
-    """Small-N sanity check of SPEC §8: same decisions, physical durations."""
+    """Small-N sanity check of docs/mjx.md: same decisions, physical durations."""
     n = 24
     out = {}
     for dyn in ("event", "mjx"):

@@ -1,4 +1,4 @@
-"""dynamics=mjx in the 2022 simulation world (scenario=sim2022, SPEC §11.2): scene, travel, table exclusion.
+"""dynamics=mjx in the 2022 simulation world (scenario=sim2022, the 2022 geometry (visualhci.py:247-319, main.py:44-45)): scene, travel, table exclusion.
 
 Real MJX, no mocks. The scene is ``hrcsim/assets/sim2022.xml``: home is each
 agent's table T, the places are the four workspaces W1..W4 (spot i at

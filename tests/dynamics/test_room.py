@@ -1,4 +1,4 @@
-"""The room scene: SPEC §2 distances, clear paths, names and addresses (no JAX)."""
+"""The room scene: the kitting room (paper §IV-A) distances, clear paths, names and addresses (no JAX)."""
 
 from __future__ import annotations
 
@@ -31,20 +31,20 @@ def _site(m, d, name):
     return d.site_xpos[m.site(name).id, :2]
 
 
-@pytest.mark.parametrize(("agent", "place"), list(room_lib.SPEC_ROUND_TRIP_M))
+@pytest.mark.parametrize(("agent", "place"), list(room_lib.ROOM_ROUND_TRIP_M))
 def test_round_trips_match_spec(compiled, room, agent, place):
     m, d = compiled
     prefix = room_lib.AGENT_PREFIX[agent]
     sa = _site(m, d, f"{prefix}_stand_SA")
     there = _site(m, d, f"{prefix}_stand_{place}")
-    want = room_lib.SPEC_ROUND_TRIP_M[(agent, place)]
+    want = room_lib.ROOM_ROUND_TRIP_M[(agent, place)]
     # Straight paths: the round trip is twice the stand-to-stand distance.
     assert abs(2 * np.linalg.norm(there - sa) - want) < DIST_TOL_M
     assert abs(room.round_trip_m(agent, place) - want) < DIST_TOL_M
 
 
 def test_every_color_has_its_tables(room):
-    # Round trips by color as SPEC §2's table: close/near = green; far = blue.
+    # Round trips by color as the kitting room's table (paper §IV-A): close/near = green; far = blue.
     assert room.round_trip_m(room_lib.HUMAN, "HT1") < room.round_trip_m(room_lib.HUMAN, "HT2")
     assert room.round_trip_m(room_lib.ROBOT, "RT1") < room.round_trip_m(room_lib.ROBOT, "RT2")
     assert room.color_rgba.shape == (task.N_COLORS, 4)
@@ -59,7 +59,7 @@ def _segment_box_distance(a, b, centre, half, n=400):
     return float(np.linalg.norm(q, axis=1).min())
 
 
-@pytest.mark.parametrize(("agent", "place"), list(room_lib.SPEC_ROUND_TRIP_M))
+@pytest.mark.parametrize(("agent", "place"), list(room_lib.ROOM_ROUND_TRIP_M))
 def test_paths_clear_tables_and_stay_in_work_area(room, agent, place):
     path = room.path(agent, place)
     r = room.radius[agent]

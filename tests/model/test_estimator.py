@@ -1,4 +1,4 @@
-"""Tests of the belief estimator (SPEC §5) against an independent numpy reference.
+"""Tests of the belief estimator (the paper's belief updates, §IV-B) against an independent numpy reference.
 
 The reference below is written from the spec in plain float64 numpy, with its
 own transition kernel built by quadrature of the skew-normal density, so that
@@ -25,14 +25,14 @@ ATOL = 1e-6  # agreement of float32 JAX probabilities with the float64 reference
 FOLLOW_CODES = (F_ASSIGN, F_FOLLOW, F_OTHER)
 
 # The study robot's constants, written out as the spec gives them.
-SPEC_CFG = EstimatorConfig(
+PAPER_CFG = EstimatorConfig(
     grid_f=11, grid_e=11, prior_f=0.7, prior_e=0.1, window=3, lead_weight=10.0, eps=1e-3,
     empty_lead=0.95, sn_scale=0.1, sn_shape=0.1, sn_loc_cap=1.1, normalise_transition=True,
 )
 
 
 def cfg_with(**kw) -> EstimatorConfig:
-    return dataclasses.replace(SPEC_CFG, **kw)
+    return dataclasses.replace(PAPER_CFG, **kw)
 
 
 # ---------------------------------------------------------------------------
@@ -210,14 +210,14 @@ def test_first_assignment_with_empty_history(grid_f):
 
 @pytest.mark.parametrize("obs", [F_FOLLOW, F_OTHER])
 def test_other_observations_with_empty_history_only_fill_history(obs):
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     out = follow_jit(params, est.init_belief(params, 3), obs, True)
     np.testing.assert_allclose(out.b_f, params.prior_f, atol=1e-7)
     np.testing.assert_array_equal(out.hist_f, [0, 0, obs])
 
 
 def test_follow_likelihoods_by_hand():
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     y = np.linspace(0, 1, 11)
     prior = np.asarray(params.prior_f, dtype=np.float64)
     cases = [
@@ -242,10 +242,10 @@ def test_follow_likelihoods_by_hand():
     ((F_ASSIGN, F_OTHER, F_ASSIGN), F_FOLLOW),
 ])
 def test_single_follow_action_against_a_streak_moves_nothing(hist, obs):
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     b = np.random.default_rng(7).dirichlet(np.ones(11))
     lik = est.follow_likelihood(params, belief(params, hist_f=hist).hist_f, obs)
-    np.testing.assert_allclose(lik, SPEC_CFG.eps, rtol=1e-6)  # every likelihood at the floor
+    np.testing.assert_allclose(lik, PAPER_CFG.eps, rtol=1e-6)  # every likelihood at the floor
     out = follow_jit(params, belief(params, b_f=b, hist_f=hist), obs, True)
     np.testing.assert_allclose(out.b_f, b, atol=ATOL)
     np.testing.assert_array_equal(out.hist_f, list(hist[1:]) + [obs])
@@ -254,16 +254,16 @@ def test_single_follow_action_against_a_streak_moves_nothing(hist, obs):
 @pytest.mark.parametrize("hist, wrong", [((E_CORRECT,) * 3, True), ((E_WRONG,) * 3, False)])
 def test_single_error_action_against_a_streak_only_transitions(hist, wrong):
     """The likelihood is flat at eps, so the update is the kernel alone, as with no history."""
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     lik = est.error_likelihood(params, belief(params, hist_e=hist).hist_e, wrong)
-    np.testing.assert_allclose(lik, SPEC_CFG.eps, rtol=1e-6)
+    np.testing.assert_allclose(lik, PAPER_CFG.eps, rtol=1e-6)
     against = error_jit(params, belief(params, hist_e=hist), wrong, True)
     fresh = error_jit(params, belief(params), wrong, True)
     np.testing.assert_allclose(against.b_e, fresh.b_e, atol=ATOL)
 
 
 def test_one_wrong_action_on_the_prior_moves_p_e_up():
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     prior = stats.binom.pmf(np.arange(11), 10, 0.1)
     t = ref_kernel(11, 0.1, 0.1, 1.1, True)
     expected = prior @ t / (prior @ t).sum()  # flat likelihood: kernel only
@@ -281,7 +281,7 @@ def test_one_wrong_action_on_the_prior_moves_p_e_up():
 
 
 def test_error_likelihood_with_mixed_history_by_hand():
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     y = np.linspace(0, 1, 11)
     b = np.random.default_rng(3).dirichlet(np.ones(11))
     t = ref_kernel(11, 0.1, 0.1, 1.1, True)
@@ -295,7 +295,7 @@ def test_error_likelihood_with_mixed_history_by_hand():
 
 
 def test_inactive_and_invalid_observations_change_nothing():
-    params = est.make_params(SPEC_CFG)
+    params = est.make_params(PAPER_CFG)
     b = belief(params, hist_f=(F_FOLLOW, F_ASSIGN), hist_e=(E_WRONG,))
     for out in (follow_jit(params, b, F_ASSIGN, False), follow_jit(params, b, 0, True),
                 error_jit(params, b, True, False)):
@@ -320,7 +320,7 @@ def test_batched_updates_compile_once():
         return est.update_follow(params, b, obs, active)
 
     fn = jax.jit(jax.vmap(counted, in_axes=(None, 0, 0, 0)))
-    batch = est.init_belief_batch(est.make_params(SPEC_CFG), 3, 8)
+    batch = est.init_belief_batch(est.make_params(PAPER_CFG), 3, 8)
     for eps, obs in [(1e-3, F_ASSIGN), (1e-2, F_FOLLOW), (0.05, F_OTHER)]:
         params = est.make_params(cfg_with(eps=eps))  # same shapes, new values
         batch = fn(params, batch, jnp.full(8, obs), jnp.ones(8, bool))
@@ -358,7 +358,7 @@ def test_kernel_shifts_mass_up_after_wrong_and_down_after_correct(size):
 
 
 def test_unnormalised_kernel_loses_the_mass_outside_the_grid():
-    cfg = SPEC_CFG
+    cfg = PAPER_CFG
     grid = np.linspace(0, 1, 11)
     raw = est.transition_matrix(grid, cfg.sn_scale, cfg.sn_shape, cfg.sn_loc_cap, False)
     norm = est.transition_matrix(grid, cfg.sn_scale, cfg.sn_shape, cfg.sn_loc_cap, True)
@@ -462,7 +462,7 @@ def test_many_long_sequences_stay_finite_and_normalised(cfg):
 
 
 # ---------------------------------------------------------------------------
-# What counts as a following observation: one rule for the engine and the replay (SPEC §5).
+# What counts as a following observation: one rule for the engine and the replay (the paper's belief updates, §IV-B).
 
 
 def _engine_observations(seq):

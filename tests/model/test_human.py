@@ -1,4 +1,4 @@
-"""The synthetic human's decision rule (SPEC §4), checked by sampling many decisions."""
+"""The synthetic human's decision rule (the paper's synthetic human, §VI), checked by sampling many decisions."""
 
 from __future__ import annotations
 
@@ -146,7 +146,7 @@ def test_study_human_assigns_at_the_rate_of_its_state():
 
 
 # ---------------------------------------------------------------------------
-# The 2022 reference human (SPEC §11.3)
+# The 2022 reference human (the 2022 human, human.py:162-345)
 
 
 def sample22(c, p_follow, p_error, state, available, pred_wrong=None, stock=None):
@@ -164,7 +164,7 @@ def test_sim2022_follows_uniformly_and_leads_otherwise():
     ch = sample22(consts(), 0.6, 0.0, state, first_spots(0, 2, 5, 10))
     follow = ch.act == task.H_DO_ASSIGNED
     assert abs(follow.mean() - 0.6) < 0.015
-    # A voluntary follow has no distance bias (unlike SPEC §4's human).
+    # A voluntary follow has no distance bias (unlike the paper's synthetic human (§VI)).
     assert abs((ch.spot[follow] == 0).mean() - 0.5) < 0.02
     own = ~follow
     assert np.isin(ch.act[own], [task.H_DO, task.H_ASSIGN]).all()

@@ -1,4 +1,4 @@
-"""Scenario arrays built from the config (SPEC §2)."""
+"""Scenario arrays built from the config (the kitting room, paper §IV-A)."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def test_unknown_table_is_refused():
 
 
 # ---------------------------------------------------------------------------
-# The paper's 2022 simulation world (SPEC §11.2)
+# The paper's 2022 simulation world (the 2022 geometry, visualhci.py:247-319, main.py:44-45)
 
 
 def _sim2022(**kw):
@@ -57,7 +57,7 @@ def _sim2022(**kw):
 def test_sim2022_durations_follow_the_pixel_geometry():
     s = _sim2022()
     ws = np.arange(20) // 5
-    # SPEC §11.2: t_h = 2 d_h / 200, t_r = 2 d_r / 150 + 2 per workspace.
+    # The 2022 geometry (visualhci.py:247-319, main.py:44-45): t_h = 2 d_h / 200, t_r = 2 d_r / 150 + 2 per workspace.
     np.testing.assert_allclose(s.human_spot_time(1.2), np.array([5.567, 13.515, 13.552, 7.547])[ws], atol=1e-3)
     np.testing.assert_allclose(s.robot_plan_spot, np.array([11.982, 20.087, 20.044, 9.479])[ws], atol=1e-3)
     assert (s.robot_exec_spot == s.robot_plan_spot).all()

@@ -1,4 +1,4 @@
-"""Tests of the offline allocation and of the d_handle calibration (SPEC §2)."""
+"""Tests of the offline allocation and of the d_handle calibration (the kitting room, paper §IV-A)."""
 
 from __future__ import annotations
 
@@ -12,17 +12,17 @@ from hrcsim.model import scenario as scenario_mod
 from hrcsim.model import task
 from hrcsim.config import RobotConfig, ScenarioConfig, SolverConfig
 
-SPEC_D_HANDLE = 6.0  # the value SPEC §2 states meets the calibration target
-FAILING_D_HANDLE = (0.0, 4.0, 8.0)  # values SPEC §2 states do not
+MODEL_D_HANDLE = 6.0  # the value the kitting room (paper §IV-A) states meets the calibration target
+FAILING_D_HANDLE = (0.0, 4.0, 8.0)  # values the kitting room (paper §IV-A) states do not
 
 
-def _scen(pattern, d_handle=SPEC_D_HANDLE):
+def _scen(pattern, d_handle=MODEL_D_HANDLE):
     return scenario_mod.build(ScenarioConfig(pattern=pattern, d_handle_m=d_handle), RobotConfig())
 
 
 def test_calibration_statement():
-    got = offline.calibrate_handling((*FAILING_D_HANDLE, SPEC_D_HANDLE), SolverConfig())
-    assert got == [SPEC_D_HANDLE]
+    got = offline.calibrate_handling((*FAILING_D_HANDLE, MODEL_D_HANDLE), SolverConfig())
+    assert got == [MODEL_D_HANDLE]
 
 
 @pytest.mark.parametrize("pattern", scenario_mod.PATTERNS_IN_STUDY)

@@ -1,4 +1,4 @@
-"""Tests of the CP-SAT robot planner (SPEC §6).
+"""Tests of the CP-SAT robot planner (the paper's planner, §IV-B).
 
 The allocation is checked against brute-force enumeration written here from
 the spec, schedules are checked constraint by constraint, and the acting
@@ -91,7 +91,7 @@ def random_decision(rng, scen, n_left=None, p_unavailable=0.08, p_misplaced=0.25
 
 
 def spec_sets(d):
-    """(state after rejects, I, corrections, U, human-busy) written from SPEC §6 and the brief."""
+    """(state after rejects, I, corrections, U, human-busy) written from the paper's planner (§IV-B) and the brief."""
     st = np.where(d.state == task.ASSIGNED_ROBOT_WRONG, task.INITIAL, d.state)
     hb = d.busy == task.BUSY_HUMAN
     in_i = np.zeros(task.N_SPOTS, bool)
@@ -130,7 +130,7 @@ def brute_force_allocation(d):
         if any(q[j] == 1 and not d.human_can[j] for j in idx):
             continue
         uu = [j for j in idx if u[j]]
-        # SPEC §6: the robot keeps one startable subtask only while no wrong block awaits correction.
+        # The paper's planner (§IV-B): the robot keeps one startable subtask only while no wrong block awaits correction.
         if uu and not corr.any() and sum(q[j] for j in uu) > len(uu) - 1:
             continue
         z = max(sum(ch[j] * q[j] for j in idx), sum(cr[j] * (1 - q[j]) for j in idx) + corr_load)
@@ -289,7 +289,7 @@ def check_schedule(d, q, sch):
             assert sch.alloc_start[j] <= sch.start[j]
             if p >= 0 and in_i[p]:
                 assert sch.alloc_start[j] >= sch.end[p]
-            if p >= 0 and hb[p] and st[p] != task.MISPLACED and not corr[j]:  # pre-assignment (SPEC §6)
+            if p >= 0 and hb[p] and st[p] != task.MISPLACED and not corr[j]:  # pre-assignment (the paper's planner, §IV-B)
                 assert sch.alloc_start[j] == 0
             if corr[j]:
                 assert sch.alloc_start[j] >= sch.corr_end[j]
@@ -774,7 +774,7 @@ def test_schedule_key_ignores_beliefs_but_not_the_human_remaining(scen):
 
 
 # ---------------------------------------------------------------------------
-# The world rules of SPEC §6 as amended: keep-one only without a pending correction; pre-assignment.
+# The world rules of the paper's planner (§IV-B) as amended: keep-one only without a pending correction; pre-assignment.
 
 
 def _crafted(scen, state=None, busy_spot=-1, remaining=0.0, **rules):
@@ -837,6 +837,29 @@ def test_the_2022_keep_one_set_leaves_out_the_spots_assigned_to_the_human(scen):
                                                                  SCALE)
 
 
+def test_the_2022_scheduler_lags_delay_the_human_and_a_newly_assigned_successor(scen):
+    st = np.full(task.N_SPOTS, task.PLACED_CORRECT)
+    st[[0, 1, 5]] = task.INITIAL  # chain 0's first two spots and chain 1's head remain
+    q = np.full(task.N_SPOTS, P.NOT_IN_I)
+    q[[0, 1]], q[5] = P.Q_HUMAN, P.Q_ROBOT
+    short = np.full(task.N_SPOTS, 2.5)  # shorter than the 4 s assignment lead, and not a whole second
+
+    def sched(**rules):
+        d = dataclasses.replace(_crafted(scen, st, **rules), t_h=short, t_r=short)
+        return P.schedule(d, q, SCALE)
+
+    free, lagged = sched(), sched(schedule_lags="code2022")
+    assert free.start[0] == 0 and free.start[1] == free.end[0] == round(2.5 * SCALE)
+    assert lagged.start[0] == round(P.LAG2022_HUMAN_START_S * SCALE)
+    assert lagged.start[1] == lagged.start[0] + round(2 * P.LAG2022_ASSIGN_S * SCALE) > lagged.end[0]
+    assert lagged.start[5] == 0
+    assert lagged.makespan > free.makespan
+    d_free, d_lag = _crafted(scen, st), _crafted(scen, st, schedule_lags="code2022")
+    assert P.cache_key(d_free, SCALE) != P.cache_key(d_lag, SCALE)
+    q_ = np.asarray(q)
+    assert P.schedule_key(P.prepare(d_free, SCALE), q_) != P.schedule_key(P.prepare(d_lag, SCALE), q_)
+
+
 def test_the_robot_assigns_the_successor_of_a_spot_in_the_humans_hand(scen):
     # The human is placing spot 5 (block in hand); spot 6 is next in its chain.
     d = _crafted(scen, busy_spot=5, remaining=4.0)
@@ -872,7 +895,7 @@ def test_reference_robot_switch_term(scen):
 
 def test_reference_fixed_allocation_ignores_the_error_belief(scen):
     """reference_fixed (the 2022 code's non-adaptive block): t_h for the human, t_r (1 + x_human) for
-    the robot, no p_e c_e term and no human-side switching penalty; the SPEC costs keep both."""
+    the robot, no p_e c_e term and no human-side switching penalty; the paper's costs keep both."""
     st = np.full(task.N_SPOTS, task.INITIAL)
     st[0] = task.ASSIGNED_HUMAN
     st[1] = task.ASSIGNED_ROBOT_CORRECT
@@ -886,7 +909,7 @@ def test_reference_fixed_allocation_ignores_the_error_belief(scen):
         assert (q == P.allocate(d, SCALE)).all()
     spec = dataclasses.replace(d, rules=P.Rules())
     ch_s, cr_s, _ = P.allocation_costs(P.prepare(spec, SCALE), SCALE)
-    assert ch_s[1] > ch[1] and (cr_s[2:] > cr[2:]).all()  # switching and error terms are SPEC's
+    assert ch_s[1] > ch[1] and (cr_s[2:] > cr[2:]).all()  # switching and error terms are the paper's
     assert P.cache_key(d, SCALE) != P.cache_key(spec, SCALE)
 
 

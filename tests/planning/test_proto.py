@@ -65,7 +65,8 @@ def _generated(n: int, seed: int) -> list[pm.Decision]:
     rule_sets = [pm.DEFAULT_RULES, pm.Rules(keep_startable="always", preassign=False, startable_ties="robot"),
                  pm.Rules(keep_one_assigned="fallback", robot_switch="tr_pf"),
                  pm.Rules(robot_switch="tr_pf", correction_load=False, release_on_selection=True),
-                 pm.Rules(assign_when="needed", assign_lag_s=2.0, reference_fixed=True, startable_ties="human")]
+                 pm.Rules(assign_when="needed", assign_lag_s=2.0, reference_fixed=True, startable_ties="human"),
+                 pm.Rules(schedule_lags="code2022", release_on_selection=True, keep_one_assigned="fallback")]
     out = []
     for k in range(n):
         state = rng.choice(states, size=task.N_SPOTS, p=[0.45, 0.1, 0.05, 0.05, 0.25, 0.1])
@@ -85,7 +86,7 @@ def _generated(n: int, seed: int) -> list[pm.Decision]:
 def test_proto_models_and_plans_equal_the_modelling_layer(models, allocation):
     from benchmarks import common
 
-    ds = list(common.load_decisions(SAMPLE).decisions) + _generated(60, seed=3)
+    ds = list(common.load_decisions(SAMPLE).decisions) + _generated(72, seed=3)
     planners = _planners(allocation=allocation)
     for d in ds:
         a, b = planners["reference"].plan(d), planners["proto"].plan(d)

@@ -1,8 +1,8 @@
 """An executable twin of the episode engine: one episode, plain Python, event dynamics.
 
-This is a slow, readable reference of the episode rules of SPEC §2-7 (the
-kitting room) and SPEC §11 (the 2022 simulation world, ``scenario=sim2022``),
-with the decisions ``docs/model.md`` takes where the SPEC is silent. It is
+This is a slow, readable reference of the episode rules of the paper's §III-IV (the
+kitting room) and of the 2022 simulator (``scenario=sim2022``),
+with the decisions ``docs/model.md`` takes where the paper and the 2022 code are silent. It is
 written from those two documents, not from the jitted engine
 (``hrcsim/run/engine.py``): plain floats and lists, no jit, no vmap, no masks.
 Fed the engine's random draws and the same plans, it must write the same
@@ -23,19 +23,19 @@ engine's PRNG key stream and hands back plain float uniforms, named by what
 they decide. Which uniform decides what is the engine's layout (it has to be,
 for the draws to be the same); what is done with each is written here.
 
-Where the engine disagrees with the SPEC, the twin implements the SPEC's rule
+Where the engine disagrees with the written rule, the twin implements the written rule
 and follows the engine only behind a named flag of ``EngineQuirks`` (every
 flag is on by default so that the test can run; each says where the
-disagreement is). Turning a flag off gives the SPEC's behaviour.
+disagreement is). Turning a flag off gives the written rule's behaviour.
 
-The rules of the episode loop (SPEC §7 and docs/model.md), in one place:
+The rules of the episode loop (the paper's algorithm, §III-D and docs/model.md), in one place:
 
 1. One clock. A robot that needs a decision gets it first, at that instant
    (planning takes no simulated time): its plan rejects every wrong
    assignment to it (R6, 0 s), issues the assignments (R2, 0 s) and starts
    at most one physical action (R1, R3, R4). A robot with nothing to do is
    idle; it decides again when the human starts or ends an action.
-2. Then an idle human decides (SPEC §4, or §11.3 in the 2022 world). A
+2. Then an idle human decides (the paper's synthetic human, §VI, or §11.3 in the 2022 world). A
    decision to act wakes a waiting or idle robot. If nothing is feasible the
    human waits; it decides again after the robot's next plan.
 3. Otherwise the earliest action end happens. On a tie the human's action
@@ -85,30 +85,30 @@ WAIT_FIRST, NEEDS_PLAN, BUSY, IDLE = "wait_first", "needs_plan", "busy", "idle"
 
 
 def pred(i: int) -> int:
-    """Chain predecessor of spot i (SPEC §2: four chains of five), -1 for the first spot."""
+    """Chain predecessor of spot i (the kitting room, paper §IV-A: four chains of five), -1 for the first spot."""
     return i - 1 if i % 5 else -1
 
 
 # ---------------------------------------------------------------------------
-# Where the engine and the SPEC disagree (see the report of the twin's author)
+# Where the engine and the written rules disagree (see the report of the twin's author)
 
 
 @dataclass(frozen=True)
 class EngineQuirks:
-    """Switches that make the twin follow the engine where it departs from the SPEC.
+    """Switches that make the twin follow the engine where it departs from the written rules.
 
-    Each is True (follow the engine) by default; False gives the SPEC's rule.
+    Each is True (follow the engine) by default; False gives the written rule.
     """
 
-    # SPEC §11.3 step 4: the double error carries the wrong block from the robot's tray into the
+    # The 2022 human (human.py:162-345) step 4: the double error carries the wrong block from the robot's tray into the
     # workspace, i.e. the color the human named in its wrong H2. The engine (decide_sim2022) draws a
     # fresh color: uniform over the three other colors, over all four on a cascade spot, in stock.
     double_error_fresh_color: bool = True
-    # SPEC §11.1 / §11.3: in the 2022 world an H2 puts a block from the shared table onto the robot's
+    # The 2022 task set (main.py:16-29), human.py:112-113: in the 2022 world an H2 puts a block from the shared table onto the robot's
     # tray (stock - 1); R4 places that block, R6 puts it back on the table, the take-back carries it.
     # The engine moves no block at H2: R4 and the take-back take a block from the table, R6 returns none.
     sim2022_h2_leaves_block_on_table: bool = True
-    # SPEC §11.2 (table exclusion, "and first walk"; §11.6 row 13 "human held"): the human's first
+    # The 2022 geometry (visualhci.py:247-319, main.py:44-45; table exclusion, "and first walk", the human held at the start): the human's first
     # decision waits until the robot's first trip has left the table zone. The engine lets the human
     # decide at t = 0, right after the robot's first plan.
     sim2022_human_not_held_at_start: bool = True
@@ -135,14 +135,14 @@ class EngineDraws:
     key, the duration's key). Durations use their key only with duration noise.
     """
 
-    SPEC_NAMES = ("follow", "reject", "self_correct", "assign", "pick", "error", "wrong_color")
+    PAPER_NAMES = ("follow", "reject", "self_correct", "assign", "pick", "error", "wrong_color")
     SIM2022_NAMES = ("follow", "error", "assign", "pick", "wrong_color")
     _fns: dict = {}
 
     def __init__(self, seed: int, index: int, policy: str):
         import jax
 
-        self.names = self.SIM2022_NAMES if policy == "sim2022" else self.SPEC_NAMES
+        self.names = self.SIM2022_NAMES if policy == "sim2022" else self.PAPER_NAMES
         human, robot = self._compiled(len(self.names))
         self._human, self._robot = human, robot
         self.key = jax.random.fold_in(jax.random.PRNGKey(int(seed)), np.uint32(index))
@@ -261,7 +261,7 @@ def build_world(cfg) -> World:
         raise ValueError("the twin implements robot.plan_time_s = 0 only")
     sc = scenario_mod.build(cfg.scenario, cfg.robot, float(cfg.planner.assumed_human_speed))
     sim2022 = sc.world == "sim2022"
-    kin = "nominal" if sim2022 else str(cfg.dynamics.kinematics)  # the 2022 world has no servo transients
+    kin = "nominal" if sim2022 else str(cfg.dynamics.kinematics)  # The 2022 world has no servo transients
     zone_leave = zone_approach = tau_h = cap_h = 0.0
     if kin == "room":
         room = room_lib.load()
@@ -279,7 +279,7 @@ def build_world(cfg) -> World:
     rules_fixed = rules
     fixed = str(cfg.planner.fixed_allocation)
     if fixed in ("reference", "reference_pe"):
-        # The 2022 code's non-adaptive allocation (SPEC §11.4: the paper's variants p_f = 1, fixed p_e), its
+        # The 2022 code's non-adaptive allocation (the 2022 robot, robot.py:441-569: the paper's variants p_f = 1, fixed p_e), its
         # error term a literal 0 or (reference_pe) the planner's fixed p_e.
         rules_fixed = dataclasses.replace(rules, reference_fixed=True, reference_error=fixed == "reference_pe")
     return World(
@@ -330,7 +330,7 @@ def build_world(cfg) -> World:
 
 
 # ---------------------------------------------------------------------------
-# The robot's estimator (SPEC §5, §11.4.2), float64
+# The robot's estimator (the paper's belief updates, §IV-B, §11.4.2), float64
 
 
 @dataclass(frozen=True)
@@ -459,7 +459,7 @@ class Result:
     p_e: float = float("nan")
     events: int = 0
     n_assigned_to_human: int = 0  # R2s issued
-    n_human_errors: int = 0  # wrong placements + wrong assignments (SPEC §9)
+    n_human_errors: int = 0  # wrong placements + wrong assignments (docs/model.md, Outputs)
 
 
 PlanFn = Callable[[planner_mod.Decision, int], planner_mod.Plan]
@@ -477,7 +477,7 @@ class Episode:
         self.state = [INITIAL] * N
         self.block = [-1] * N  # color of the block on each spot, -1 empty
         self.named = [-1] * N  # color named by the human's H2 (2022 world: the block on the robot's tray)
-        # SPEC §11.1/§11.3: the tray holds a real block, taken from the table (EngineQuirks).
+        # The 2022 task set (main.py:16-29), human.py:112-113: the tray holds a real block, taken from the table (EngineQuirks).
         self.tray_holds_blocks = world.name == "sim2022" and not quirks.sim2022_h2_leaves_block_on_table
         self.hstock = [world.human_stock] * 4
         self.rstock = [world.robot_stock] * 4
@@ -512,7 +512,7 @@ class Episode:
         return self.h_spot if self.h_act in (H1, H4, H3) else -1
 
     def available(self, i: int) -> bool:
-        """SPEC §2-3: empty, nobody works on it, and its predecessor holds a block (or, in the
+        """The kitting task (paper §IV-A): empty, nobody works on it, and its predecessor holds a block (or, in the
         2022 world, has been taken by the robot: precedence is released on selection, §11.3)."""
         if self.block[i] >= 0 or i == self.robot_spot() or i == self.human_spot():
             return False
@@ -522,7 +522,7 @@ class Episode:
         return self.w.release_on_selection and p == self.robot_spot()
 
     def pending(self) -> bool:
-        """Assignments pending either way (the relevance of a following observation, SPEC §5)."""
+        """Assignments pending either way (the relevance of a following observation, the paper's belief updates (§IV-B))."""
         return any((s == ASSIGNED_HUMAN and self.block[i] < 0) or s in (TO_ROBOT_OK, TO_ROBOT_WRONG)
                    for i, s in enumerate(self.state))
 
@@ -544,7 +544,7 @@ class Episode:
         return d if self.w.noise == 0.0 else d * max(1.0 + self.w.noise * z, 0.1)
 
     def human_duration(self, act: int, spot: int, color: int, z: float) -> tuple[float, float]:
-        """(nominal duration, transient): SPEC §2 (trip + d_handle) / v; tablet actions their times."""
+        """(nominal duration, transient): the kitting room (paper §IV-A) (trip + d_handle) / v; tablet actions their times."""
         w = self.w
         if act == H2:
             return self._noisy(w.assign_time, z), 0.0
@@ -633,13 +633,13 @@ class Episode:
         return weighted_pick(u, cands, lambda c: 1.0)
 
     def _choose_spec(self, u: dict):
-        """SPEC §4 (with docs/model.md's "leader branch" and "feasibility")."""
+        """The paper's synthetic human (§VI) (with docs/model.md's "leader branch" and "feasibility")."""
         w = self.w
         avail = [i for i in range(N) if self.available(i)]
         assigned = [i for i in avail if self.state[i] == ASSIGNED_HUMAN and self._in_stock(i)]
         own = [i for i in avail if self.state[i] == INITIAL]
         own_doable = [i for i in own if self._in_stock(i)]
-        real = len(assigned) + len(own) >= 2  # SPEC §4: more than one option existed
+        real = len(assigned) + len(own) >= 2  # The paper's synthetic human (§VI): more than one option existed
         close = lambda i: 1.0 if w.human_far[i] else w.close_weight  # noqa: E731
         far = lambda i: w.far_weight if w.human_far[i] else 1.0  # noqa: E731
         misplaced = [i for i in range(N) if self.state[i] == MISPLACED and i != self.robot_spot()]
@@ -672,7 +672,7 @@ class Episode:
         return act, spot, color, wrong, real
 
     def _choose_sim2022(self, u: dict):
-        """SPEC §11.3: the 2022 reference human."""
+        """The 2022 reference human (human.py:162-345)."""
         w = self.w
         avail = [i for i in range(N) if self.available(i)]
         r_h = [i for i in avail if self.state[i] == ASSIGNED_HUMAN and self._in_stock(i)]
@@ -729,7 +729,7 @@ class Episode:
         return H1, spot, self.named[spot], True, False
 
     def _observe_choice(self, act, spot, wrong, real, pending_before) -> None:
-        """SPEC §5: the following observation of a choice, and the error observation of an
+        """The paper's belief updates (§IV-B): the following observation of a choice, and the error observation of an
         assignment (of every own move, in the 2022 world: it judges an action when chosen)."""
         if not self.hp.adaptive:
             return
@@ -769,7 +769,7 @@ class Episode:
 
     # -------------------------------------------------------- the robot
     def decision(self) -> planner_mod.Decision:
-        """What the planner is told (SPEC §6): the task, the human's physical work and its nominal
+        """What the planner is told (the paper's planner, §IV-B): the task, the human's physical work and its nominal
         remaining time, the blocks each agent has, and the beliefs (fixed ones if not adaptive)."""
         busy = np.zeros(N, np.int32)
         if self.human_spot() >= 0:
@@ -897,7 +897,7 @@ class Episode:
         )
 
     def _hold_first_decision(self) -> None:
-        """SPEC §11.2: the human cannot reach its table while the robot stands at its own; its
+        """The 2022 geometry (visualhci.py:247-319, main.py:44-45): the human cannot reach its table while the robot stands at its own; its
         first decision waits until the robot's first trip has left the table zone."""
         if self.r_phase == NEEDS_PLAN:
             self.robot_decides()

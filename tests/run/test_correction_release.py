@@ -1,4 +1,4 @@
-"""scenario.release_correction_on_start: the 2022 code's correction, finished when selected (SPEC §11.4.6).
+"""scenario.release_correction_on_start: the 2022 code's correction, finished when selected (the 2022 acting rule, robot.py:294-417).
 
 With the option on, a spot whose wrong block the robot takes away (R3) is free for the
 human from the return's start; a block the human puts there meanwhile stands, and the
@@ -43,7 +43,7 @@ def _replay(g, release_at_start: bool, stock0: int):
             events += [(r.t_start, 1 + (r.agent == 0), "take", i), (r.t_end, 0, "put", i)]
         elif r.agent == 1 and r.act == task.R_RETURN:
             events += [(r.t_start, 1, "lift", i), (r.t_end, 0, "back", i)]
-        assert not (r.agent == 0 and r.act == task.H_RETURN)  # the 2022 human never removes a block
+        assert not (r.agent == 0 and r.act == task.H_RETURN)  # The 2022 human never removes a block
     events.sort(key=lambda e: (e[0], e[1], e[3]))
     stock = np.full(task.N_COLORS, stock0)
     block = np.full(task.N_SPOTS, -1)

@@ -136,7 +136,7 @@ def _walk_durations(r, act):
 
 @pytest.mark.parametrize("kin", ["nominal", "room"])
 def test_event_kinematics_walk_times(kin):
-    """nominal: SPEC §2's (round trip + d_handle) / v exactly; room: plus the servo transient of two legs."""
+    """nominal: the kitting room's (paper §IV-A) (round trip + d_handle) / v exactly; room: plus the servo transient of two legs."""
     from hrcsim.model import scenario as scenario_mod
     from hrcsim.dynamics import kinematics, room as room_lib
 
@@ -178,7 +178,7 @@ def test_event_room_light_covers_the_robots_zone_passes():
 
 
 # ---------------------------------------------------------------------------
-# The paper's 2022 simulation world (SPEC §11)
+# The paper's 2022 simulation world (the 2022 simulator)
 
 
 def test_sim2022_world_runs_to_the_end_with_one_shared_table():

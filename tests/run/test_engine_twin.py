@@ -1,7 +1,7 @@
 """The jitted engine against its executable twin (``reference_episode.py``), action log row for row.
 
 The twin is a plain-Python, one-episode implementation of the episode rules
-written from SPEC §2-7 and §11 (and docs/model.md where the SPEC is silent).
+written from the paper's §III-IV and the 2022 code (and docs/model.md where they are silent).
 Both are fed the same random draws (the twin walks the engine's PRNG stream)
 and the same plans: at each robot decision the twin builds the planner's
 ``Decision`` from its own state and beliefs and asks the same host planner.

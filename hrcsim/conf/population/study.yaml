@@ -2,7 +2,7 @@
 # Humans fitted to the real study's dev sessions, per pattern; the simulated
 # robot runs at the real robot's measured action times, learns on the real
 # robot's belief grid and plans by the real robot's rules where its code
-# differs from SPEC (docs/study.md, docs/model.md).
+# differs from the paper's synthetic human (docs/study.md, docs/model.md).
 defaults:
   # the event backend: the human's think time (population.think_time) is event-only
   - override /dynamics: event

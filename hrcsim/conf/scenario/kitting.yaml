@@ -1,4 +1,4 @@
-# The study's kitting task (SPEC §2); pattern B, C or D.
+# The study's kitting task (the kitting room, paper §IV-A); pattern B, C or D.
 defaults:
   - scenario_schema
 pattern: B

@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's own 2022 simulation world (SPEC §11), where its Tables III and IV come from:
+# The paper's own 2022 simulation world (the 2022 simulator), where its Tables III and IV come from:
 # four chains at four workspaces, one shared table, durations by workspace from the pixel
 # geometry, the reference human and estimator, and the reference planner's objective.
 # Every constant is a key of its own section; docs/model.md says where each comes from.
@@ -10,10 +10,10 @@ defaults:
 scenario:
   name: sim2022
   pattern: sim2022
-  human_stock: 7       # one table, 7 blocks of each color (SPEC §11.1)
+  human_stock: 7       # one table, 7 blocks of each color (the 2022 task set, main.py:16-29)
   robot_stock: 0
   shared_stock: true
-  release_on_selection: true  # a taken spot releases its chain successor (SPEC §11.3)
+  release_on_selection: true  # a taken spot releases its chain successor (the 2022 human, human.py:162-345)
 human:
   policy: sim2022
   assign_time_s: 0.0   # an assignment to the robot puts the block on its tray at once
@@ -39,3 +39,6 @@ planner:
   # The set the robot keeps one startable subtask of leaves out the spots assigned to the human unless it
   # holds no other (the 2022 code, planner.py:141-147, 207-213).
   keep_one_assigned: fallback
+  # The 2022 scheduler's lags: the human starts no earlier than 3 s, a newly assigned spot 4 s after its
+  # chain predecessor starts (planner.py:261, 306-307; tasks.py:191-193).
+  schedule_lags: code2022

@@ -1,4 +1,4 @@
-"""The paper's five qualitative findings (SPEC §10), each reproduced, not reproduced or not testable
+"""The paper's five qualitative findings (the paper's Tables III-IV, §VI), each reproduced, not reproduced or not testable
 from one group's table cells and tests, with the numbers; and ``findings.md``. A finding is not testable
 unless every cell it speaks of is present; its text then names the missing cells.
 
@@ -191,7 +191,7 @@ def _follower_alike(cmp_err, cmp_asg, cells=None):
 
 
 def findings(cells: dict, cmp_err: pd.DataFrame, cmp_asg: pd.DataFrame) -> list[tuple[bool | None, str]]:
-    """The paper's qualitative findings (SPEC §10), each (reproduced?, text with the numbers).
+    """The paper's qualitative findings (the paper's Tables III-IV, §VI), each (reproduced?, text with the numbers).
 
     A finding is tested only when every cell it speaks of is present (1, 2: the 27 cells; 3: the three
     planners at (0.3, 0.1); 4: the three planners at P_follow 0.3; 5: at P_follow 0.9); else it is not

@@ -19,7 +19,7 @@ from hrcsim.paper.report.common import (METRIC_SHORT, PE_LEVELS, PF_LEVELS, PLAN
                                         fmt_interval, levels)
 
 PAPER = {"n_human_errors": study.PAPER_ERRORS, "n_assigned_to_human": study.PAPER_ASSIGNED}
-# Cells the paper marks significant (SPEC §10), as (planner compared with adaptive, P_follow, P_error).
+# Cells the paper marks significant (the paper's Tables III-IV, §VI), as (planner compared with adaptive, P_follow, P_error).
 PAPER_SIGNIFICANT = {
     "n_human_errors": {("nonadaptive_e0", 0.3, 0.8)},
     "n_assigned_to_human": {("nonadaptive_e0", 0.3, 0.1), ("nonadaptive_e0", 0.3, 0.4),
@@ -29,7 +29,7 @@ PAPER_N = 15
 # The 15-run interval: where the mean of PAPER_N of our episodes falls (resampled with replacement).
 MATCH_RESAMPLES = 10_000
 MATCH_SEED = 2022  # numpy Generator seed (with a hash of the cell and metric): the report is deterministic
-PAPER_ROUNDING = 0.005  # the paper's means are given to two decimals
+PAPER_ROUNDING = 0.005  # The paper's means are given to two decimals
 
 
 def paper_value(metric: str, planner: str, pf: float, pe: float):
