@@ -402,7 +402,7 @@ COLORS = ("green", "orange", "pink", "blue")
 N_WORKSPACES = 4
 SPOTS_PER_WORKSPACE = 5
 WORLDS = ("kitting", "sim2022")
-PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035")
+PLANNERS = ("adaptive", "nonadaptive_e0", "nonadaptive_e035", "oracle")
 KEEP_STARTABLE = ("no_correction", "always")
 ROBOT_SWITCH = ("cv", "tr_pf")
 ASSIGN_WHEN = ("feasible", "needed")
@@ -597,7 +597,13 @@ class EstimatorConfig:
     grid_e: int = param(11, Int(2, MAX_GRID), "grid points of the belief over P_error")
     prior_f: float = param(0.7, PROB, "Binomial prior over the P_follow grid indices")
     prior_e: float = param(0.1, PROB, "Binomial prior over the P_error grid indices")
-    window: int = param(3, Int(1, MAX_WINDOW), "bounded memory k: the human actions the belief update looks back on")
+    window: int = param(3, Int(1, MAX_WINDOW), "bounded memory k: the human actions the belief update looks back "
+                        f"on ({MAX_WINDOW}: every action of an episode)")
+    forgetting: float = param(
+        1.0, Num(0.0, 1.0, lo_open=True), "exponential forgetting: before each update the belief is raised to this "
+        "power and renormalised; 1 = none (the paper's update), below 1 = earlier evidence fades, so the belief "
+        "follows a human who changes (docs/model.md)",
+    )
     lead_weight: float = param(10.0, POSITIVE, "a: weight of an assignment to the robot among leading actions")
     eps: float = param(1e-3, Num(0.0, 1.0, lo_open=True, hi_open=True), "likelihood floor")
     empty_lead: float = param(0.95, PROB, "likelihood factor of an assignment with an empty history")
@@ -628,6 +634,9 @@ class PlannerConfig:
     adaptive: bool = param(True, BOOL, "update beliefs online (adaptive) or plan with fixed_p_f, fixed_p_e")
     fixed_p_f: float = param(1.0, PROB, "the non-adaptive planner's P_follow")
     fixed_p_e: float = param(0.0, PROB, "the non-adaptive planner's P_error")
+    oracle: bool = param(False, BOOL, "plan with the simulated human's true current P_follow and P_error instead "
+                         "of the beliefs (planner=oracle: the bound each planner's regret is measured against); "
+                         "the beliefs are still updated and recorded")
     assumed_human_speed: float = param(1.2, POSITIVE, "the planner's model of every human's speed, m/s "
                                        "(the study planner's)")
     cf_factor: float = param(1.5, NONNEG, "c_f = c_v = cf_factor * (max t^r + max t^h)")

@@ -203,7 +203,7 @@ def _mjx_room_only(c):
         yield f"dynamics.kinematics={kin!r}: allowed with dynamics=mjx: ['room'] (the MJX room steps its agents)"
 
 
-BELIEF_KEYS = ("adaptive", "fixed_p_f", "fixed_p_e")
+BELIEF_KEYS = ("adaptive", "fixed_p_f", "fixed_p_e", "oracle")
 
 
 @functools.cache
@@ -225,8 +225,8 @@ def _planner_is_what_its_name_says(c):
     except OSError:
         return  # a conf folder without this planner's file: nothing to compare with
     others = [n for n in config.PLANNERS if n != p.name]
-    # An adaptive planner never reads the fixed beliefs: only its adaptive flag can contradict its name.
-    for k in ("adaptive",) if want["adaptive"] else BELIEF_KEYS:
+    # An adaptive planner never reads the fixed beliefs: only its adaptive and oracle flags can contradict its name.
+    for k in ("adaptive", "oracle") if want["adaptive"] else BELIEF_KEYS:
         if getattr(p, k) != want[k]:
             yield (f"planner.{k}={getattr(p, k)!r}: planner {p.name!r} plans with {k}={want[k]!r} "
                    f"(conf/planner/{p.name}.yaml), and its name labels the results; choose the planner by "

@@ -86,7 +86,7 @@ def _run_study(obj, cfg_dict, out, claim) -> None:
 
 # The keys of a planner variant (conf/planner/*.yaml) that a study cell takes from its variant; every
 # other planner key is the study's own (its scenario preset and planner.* overrides), as the batch ran it.
-VARIANT_KEYS = ("name", "adaptive", "fixed_p_f", "fixed_p_e")
+VARIANT_KEYS = ("name", "adaptive", "fixed_p_f", "fixed_p_e", "oracle")
 
 
 def cell_config(cfg_dict: dict, cell, planner_cfg) -> dict:

@@ -4,7 +4,8 @@ Two discrete beliefs on evenly spaced grids over [0, 1]: ``b_f`` over alpha_f
 (0 = prefers to lead, 1 = prefers to follow) and ``b_e`` over alpha_e
 (0 = accurate, 1 = error-prone). Each belief keeps a bounded history of the
 last ``k`` observation classes; the likelihood of an observation is computed
-from that history *before* the observation is appended.
+from that history *before* the observation is appended. With ``forgetting``
+below 1 the belief is flattened (raised to that power) before each update.
 
 Everything here except ``make_params`` and ``transition_matrix`` is a pure JAX
 function of one human; callers add ``vmap`` and ``jit``. Updates take an
@@ -39,6 +40,7 @@ class EstimatorParams(NamedTuple):
     eps: float  # floor of every likelihood
     empty_lead: float  # likelihood factor of an assignment seen with an empty history
     empty_informative: bool = True  # False: an empty history gives a flat likelihood to every action
+    forgetting: float = 1.0  # exponent applied to the belief before each update (1: none)
 
 
 class Belief(NamedTuple):
@@ -110,6 +112,7 @@ def make_params(cfg) -> EstimatorParams:
         eps=float(cfg.eps),
         empty_lead=float(cfg.empty_lead),
         empty_informative=bool(cfg.empty_assign_informative),
+        forgetting=float(cfg.forgetting),
     )
 
 
@@ -180,6 +183,15 @@ def _normalise(unnorm: jax.Array, fallback: jax.Array) -> jax.Array:
     return jnp.where(ok, unnorm / jnp.where(ok, total, 1), fallback)
 
 
+def _forget(b: jax.Array, forgetting) -> jax.Array:
+    """Exponential forgetting: ``b ** forgetting``, renormalised; ``b`` itself, exactly, at 1.
+
+    Raising the belief to a power below 1 before the likelihood flattens what earlier
+    observations taught it, so a belief follows a human whose behaviour changes.
+    """
+    return jnp.where(forgetting == 1.0, b, _normalise(b ** forgetting, b))
+
+
 def _select(active: jax.Array, new: Belief, old: Belief) -> Belief:
     return jax.tree_util.tree_map(lambda n, o: jnp.where(active, n, o), new, old)
 
@@ -231,8 +243,9 @@ def update_follow(params: EstimatorParams, belief: Belief, obs, active) -> Belie
     obs = jnp.asarray(obs, dtype=jnp.int32)
     valid = (obs == F_ASSIGN) | (obs == F_FOLLOW) | (obs == F_OTHER)
     pi = follow_likelihood(params, belief.hist_f, obs)
+    prior = _forget(belief.b_f, params.forgetting)
     new = belief._replace(
-        b_f=_normalise(pi * belief.b_f, belief.b_f),
+        b_f=_normalise(pi * prior, prior),
         hist_f=_push(belief.hist_f, obs),
     )
     return _select(jnp.asarray(active, dtype=bool) & valid, new, belief)
@@ -245,7 +258,7 @@ def update_error(params: EstimatorParams, belief: Belief, wrong, active) -> Beli
     up a step after a wrong action and down a step after a correct one.
     """
     wrong = jnp.asarray(wrong, dtype=bool)
-    weighted = error_likelihood(params, belief.hist_e, wrong) * belief.b_e
+    weighted = error_likelihood(params, belief.hist_e, wrong) * _forget(belief.b_e, params.forgetting)
     # Both products, then a select: under vmap a select of the matrices would
     # materialise one (Ge, Ge) kernel per human.
     moved = jnp.where(wrong, weighted @ params.t_wrong, weighted @ params.t_correct)

@@ -47,6 +47,7 @@ class EpisodeParams(NamedTuple):
     adaptive: jax.Array  # bool: beliefs are updated and used
     fixed_p_f: jax.Array
     fixed_p_e: jax.Array
+    oracle: jax.Array  # bool: the planner uses the human's true current p_follow, p_error
     key: jax.Array
     dyn: jax.Array  # (K,) the dynamics backend's per-episode data (``Dynamics.episode_data``)
 
@@ -132,6 +133,9 @@ class DecisionView(NamedTuple):
     adaptive: jax.Array
     fixed_p_f: jax.Array
     fixed_p_e: jax.Array
+    oracle: jax.Array
+    p_follow: jax.Array  # the human's true current values (planner=oracle)
+    p_error: jax.Array
 
 
 def running(s: EpisodeState) -> jax.Array:

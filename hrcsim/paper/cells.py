@@ -48,6 +48,7 @@ def cells(study_cfg, planner_cfgs: dict, human_cfg) -> list[population.Cell]:
                         adaptive=bool(p.adaptive),
                         fixed_p_f=float(p.fixed_p_f),
                         fixed_p_e=float(p.fixed_p_e),
+                        oracle=bool(p.oracle),
                         speed=base.speed,
                         drift_at=base.drift_at,
                         p_follow_after=base.p_follow_after,

@@ -384,12 +384,13 @@ class Engine:
 
     # ------------------------------------------------------------ host view
     def beliefs_used(self, view) -> tuple[np.ndarray, np.ndarray]:
-        """(p_f, p_e) the planner uses: the belief means in float64, or the planner's fixed values."""
+        """(p_f, p_e) the planner uses: the belief means in float64, the planner's fixed values, or
+        (oracle) the human's true current values."""
         p_f, p_e = estimator.host_means(self.est, view.b_f, view.b_e)
-        adaptive = np.asarray(view.adaptive)
+        adaptive, oracle = np.asarray(view.adaptive), np.asarray(view.oracle)
         return (
-            np.where(adaptive, p_f, _configured(view.fixed_p_f)),
-            np.where(adaptive, p_e, _configured(view.fixed_p_e)),
+            np.where(oracle, _configured(view.p_follow), np.where(adaptive, p_f, _configured(view.fixed_p_f))),
+            np.where(oracle, _configured(view.p_error), np.where(adaptive, p_e, _configured(view.fixed_p_e))),
         )
 
     def _view(self, ep: EpisodeParams, s: EpisodeState) -> DecisionView:
@@ -408,6 +409,9 @@ class Engine:
             adaptive=ep.adaptive,
             fixed_p_f=ep.fixed_p_f,
             fixed_p_e=ep.fixed_p_e,
+            oracle=ep.oracle,
+            p_follow=s.p_follow,
+            p_error=s.p_error,
         )
 
     # ------------------------------------------------------------ write-back

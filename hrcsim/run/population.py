@@ -38,6 +38,7 @@ class Cell:
     p_assign_queued: float | None = None  # while the robot has a human-assigned subtask waiting; None: p_assign
     start_s: float = 0.0  # the human's first decision, s after the start
     think_s: float = 0.0  # an own placement is chosen no sooner than this after the previous action's end
+    oracle: bool = False  # the planner plans with the human's true current p_follow, p_error
 
 
 def cell_from_config(human_cfg, planner_cfg) -> Cell:
@@ -53,6 +54,7 @@ def cell_from_config(human_cfg, planner_cfg) -> Cell:
         drift_at=None if d.at_fraction is None else float(d.at_fraction),
         p_follow_after=None if d.p_follow is None else float(d.p_follow),
         p_error_after=None if d.p_error is None else float(d.p_error),
+        oracle=bool(planner_cfg.oracle),
     )
 
 
@@ -120,6 +122,7 @@ def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodePa
         adaptive=jnp.asarray(np.array([c.adaptive for c in cs])),
         fixed_p_f=col("fixed_p_f"),
         fixed_p_e=col("fixed_p_e"),
+        oracle=jnp.asarray(np.array([c.oracle for c in cs])),
         key=keys,
         dyn=jnp.zeros((len(rows), 1), jnp.float32),  # filled by the dynamics backend
     )

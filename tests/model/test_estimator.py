@@ -80,8 +80,14 @@ class Reference:
     def padded(self, hist):
         return [0] * (self.cfg.window - len(hist)) + list(hist)
 
+    def forget(self, b):
+        """Exponential forgetting: the belief raised to the power ``forgetting`` and renormalised."""
+        g = self.cfg.forgetting
+        return b if g == 1.0 else b ** g / np.sum(b ** g)
+
     def follow(self, obs):
         c, y = self.cfg, self.yf
+        self.b_f = self.forget(self.b_f)
         f1, f2, f3 = (self.hist_f.count(k) for k in FOLLOW_CODES)
         d = f2 + f3 + c.lead_weight * f1
         if d == 0:
@@ -96,6 +102,7 @@ class Reference:
 
     def error(self, wrong):
         c, y = self.cfg, self.ye
+        self.b_e = self.forget(self.b_e)
         m1, m2 = self.hist_e.count(E_WRONG), self.hist_e.count(E_CORRECT)
         if m1 + m2 == 0:
             pi = np.ones_like(y)
@@ -140,11 +147,13 @@ RANDOM_CASES = [
     cfg_with(grid_f=21, grid_e=7, window=5, lead_weight=3.0, eps=1e-2, empty_lead=0.9,
              prior_f=0.4, prior_e=0.3, normalise_transition=False),
     cfg_with(grid_f=6, grid_e=11, window=0),
+    cfg_with(grid_f=6, grid_e=11, window=20, forgetting=0.7),  # exponential forgetting, long memory
+    cfg_with(grid_f=11, grid_e=11, window=5, forgetting=0.3, normalise_transition=False),
 ]
 
 
 @pytest.mark.parametrize("cfg", RANDOM_CASES, ids=lambda c: f"f{c.grid_f}e{c.grid_e}k{c.window}"
-                         f"{'n' if c.normalise_transition else 'u'}")
+                         f"{'n' if c.normalise_transition else 'u'}g{c.forgetting}")
 def test_random_sequences_match_reference(cfg):
     n, length = 48, 60
     rng = np.random.default_rng(1234 + cfg.grid_f * 31 + cfg.grid_e + cfg.window)
@@ -179,6 +188,52 @@ def test_random_sequences_match_reference(cfg):
         np.testing.assert_allclose(p_f, [r.yf @ r.b_f for r in refs], rtol=0, atol=ATOL)
         np.testing.assert_allclose(p_e, [r.ye @ r.b_e for r in refs], rtol=0, atol=ATOL)
     assert n_follow > length and n_error > length  # both kinds were exercised
+
+
+# ---------------------------------------------------------------------------
+# Memory variants: the window k and exponential forgetting, on a step change
+
+
+def _step_change(cfg, first, then, n_first=8, n_then=4):
+    """(JAX, reference) follow beliefs after ``n_first`` observations ``first`` and then ``n_then`` of ``then``."""
+    params = est.make_params(cfg)
+    b, ref = est.init_belief(params, cfg.window), Reference(cfg)
+    for obs in [first] * n_first + [then] * n_then:
+        b = follow_jit(params, b, jnp.int32(obs), True)
+        ref.follow(obs)
+    np.testing.assert_allclose(np.asarray(b.b_f), ref.b_f, rtol=0, atol=ATOL)
+    return float(est.means(params, b)[0]), float(ref.yf @ ref.b_f)
+
+
+@pytest.mark.parametrize("window", [3, 20, 256])
+def test_forgetting_moves_the_belief_further_after_a_step_change(window):
+    # A follower who starts to lead: forgetting below 1 discounts the evidence of the early follows,
+    # so the belief moves further towards leading than the paper's update after the same observations.
+    kept, _ = _step_change(cfg_with(window=window), F_FOLLOW, F_OTHER)
+    forgot, ref = _step_change(cfg_with(window=window, forgetting=0.6), F_FOLLOW, F_OTHER)
+    assert forgot == pytest.approx(ref, abs=ATOL)
+    assert forgot < kept - 0.01
+    # And the other way: a leader who starts to follow.
+    kept, _ = _step_change(cfg_with(window=window), F_OTHER, F_FOLLOW)
+    forgot, _ = _step_change(cfg_with(window=window, forgetting=0.6), F_OTHER, F_FOLLOW)
+    assert forgot > kept + 0.01
+
+
+def test_forgetting_keeps_the_error_belief_nearer_the_middle_on_a_long_streak():
+    cfg, cfg_g = cfg_with(grid_f=6, grid_e=11), cfg_with(grid_f=6, grid_e=11, forgetting=0.5)
+    params, params_g = est.make_params(cfg), est.make_params(cfg_g)
+    b, b_g, ref_g = est.init_belief(params, 3), est.init_belief(params_g, 3), Reference(cfg_g)
+    for _ in range(12):
+        b, b_g = error_jit(params, b, False, True), error_jit(params_g, b_g, False, True)
+        ref_g.error(False)
+    np.testing.assert_allclose(np.asarray(b_g.b_e), ref_g.b_e, rtol=0, atol=ATOL)
+    assert float(np.asarray(b_g.b_e).max()) < float(np.asarray(b.b_e).max())  # less concentrated
+
+
+def test_a_longer_memory_moves_the_belief_less_after_a_step_change():
+    short, _ = _step_change(cfg_with(window=3), F_FOLLOW, F_OTHER)
+    long_, _ = _step_change(cfg_with(window=20), F_FOLLOW, F_OTHER)
+    assert long_ > short  # the 8 follows still count in the long memory
 
 
 # ---------------------------------------------------------------------------
