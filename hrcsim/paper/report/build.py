@@ -21,6 +21,7 @@ from hrcsim.paper.report.common import GROUP_DIR, METRIC_SHORT, ReportError, n_n
 from hrcsim.paper.report.findings import FINDING_SHORT, findings, findings_markdown
 from hrcsim.paper.report.match import PAPER_N, MATCH_NOTE, match_counts, paper_match, paper_match_markdown
 from hrcsim.paper.report.ratio import ratio_view
+from hrcsim.paper.report import regret
 from hrcsim.paper.report.tables import TABLES, cells_markdown, cells_table, table_latex, table_markdown
 
 # What a one-group report writes at the top that a report of several groups writes per group only.
@@ -179,6 +180,11 @@ def build(root, out=None, figures: bool = True) -> dict:
             written.update({f"{GROUP_DIR}/{g.slug}/{k}": v for k, v in results[g.key]["written"].items()})
         written.update(_groups_index(col, results, out))
         written.update(ratio_view(col, results, out, figures))
+    if any(c.planner == regret.ORACLE for c in col.cells):
+        rt = regret.regret_table(col)
+        rt.to_csv(out / "regret.csv", index=False)
+        (out / "regret.md").write_text(regret.regret_markdown(col, rt))
+        written["regret.md"] = out / "regret.md"
     cells_table(col).to_csv(out / "cells.csv", index=False)
     (out / "cells.md").write_text(cells_markdown(col))
     written["cells.md"] = out / "cells.md"

@@ -189,6 +189,8 @@ def fig_cumulative(col: Collection, path: Path, n_note: str) -> Path | None:
     if not cells:
         return None
     planners = [p for p in PLANNERS if any(c.planner == p for c in cells)]
+    if not planners:  # e.g. a group of oracle cells only
+        return None
     pfs = levels([(None, c.p_follow, c.p_error) for c in cells], 1, PF_LEVELS)
     fig, axes = _figure(len(planners), len(pfs), (4.2 * len(pfs), 3.1 * len(planners)), sharex=True, sharey=True)
     for i, p in enumerate(planners):

@@ -1,0 +1,88 @@
+"""regret.md / regret.csv: each cell against the oracle cell of the same humans, and how closely the
+planner's P_follow and P_error followed the human's true ones.
+
+Written when a folder holds ``planner=oracle`` cells. A cell is paired with the oracle cell whose
+episodes meet the same humans (seed, levels, drift, N: ``hrcsim.run.regret.SAME_HUMAN``); its regret
+is the mean per-episode difference with its 95 % t interval. The tracking error of a cell is the mean
+over its episodes of the mean |P used - true P| over the episode's decisions, the true value being
+the human's level before its drift (``t_drift``) and the drift level from then on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from hrcsim import tables
+from hrcsim.paper.report.collect import Cell, Collection
+from hrcsim.paper.report.common import DIGITS
+from hrcsim.run import regret as regret_lib
+
+ORACLE = "oracle"
+REGRET_SHOWN = {"n_human_errors": "errors", "makespan": "makespan, s", "human_idle_s": "human idle, s",
+                "n_assigned_to_human": "assigned to human"}
+
+
+def _human_key(ep: pd.DataFrame) -> tuple:
+    first = ep.iloc[0]
+    return (len(ep), *(None if pd.isna(first[k]) else float(first[k]) for k in regret_lib.SAME_HUMAN
+                       if k in ep and k != "episode"))
+
+
+def tracking_error(c: Cell) -> tuple[float, float]:
+    """(P_follow, P_error) tracking errors of a cell; NaN without trajectories."""
+    tr, ep = c.trajectories, c.episodes
+    if tr is None or tr.empty or not tr.row.isin(ep.episode).all():
+        return float("nan"), float("nan")
+    m = tr.merge(ep[["episode", "p_follow", "p_error", "p_follow_after", "p_error_after", "t_drift"]],
+                 left_on="row", right_on="episode")
+    after = np.isfinite(m.t_drift.to_numpy()) & (m.t.to_numpy() >= m.t_drift.to_numpy())
+    out = []
+    for p, level, later in (("p_f", "p_follow", "p_follow_after"), ("p_e", "p_error", "p_error_after")):
+        true = np.where(after & m[later].notna().to_numpy(), m[later].to_numpy(), m[level].to_numpy())
+        m[f"err_{p}"] = np.abs(m[p].to_numpy() - true)
+        out.append(float(m.groupby("row")[f"err_{p}"].mean().mean()))
+    return out[0], out[1]
+
+
+def regret_table(col: Collection) -> pd.DataFrame:
+    """One row per non-oracle cell that has an oracle cell of the same humans."""
+    oracles = {_human_key(c.episodes): c for c in col.cells if c.planner == ORACLE}
+    rows = []
+    for c in col.cells:
+        o = oracles.get(_human_key(c.episodes))
+        if c.planner == ORACLE or o is None:
+            continue
+        s = regret_lib.summary(regret_lib.paired(c.episodes, o.episodes)).set_index("metric")
+        tf, te = tracking_error(c)
+        row = {"cell": c.name, "planner": c.planner, "human": c.human, "oracle": o.name, "n": len(c.episodes)}
+        for m in REGRET_SHOWN:
+            row.update({f"regret_{m}": s.loc[m, "mean"], f"regret_{m}_lo": s.loc[m, "lo"],
+                        f"regret_{m}_hi": s.loc[m, "hi"]})
+        row.update({"tracking_p_f": tf, "tracking_p_e": te})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _num(x) -> str:
+    return "—" if not np.isfinite(x) else f"{x:.3f}"
+
+
+def _ci(r, m) -> str:
+    return f"{r[f'regret_{m}']:+.{DIGITS}f} [{r[f'regret_{m}_lo']:+.{DIGITS}f}, {r[f'regret_{m}_hi']:+.{DIGITS}f}]"
+
+
+def regret_markdown(col: Collection, df: pd.DataFrame) -> str:
+    """regret.md from ``regret_table``'s rows."""
+    lines = [f"# Regret against the oracle: {col.root}", "",
+             "Each cell's mean per-episode difference from the oracle cell of the same humans (`planner=oracle`: "
+             "the adaptive planner given the true P_follow and P_error), with its 95 % t interval; positive = worse "
+             "than the oracle. The oracle plans with the paper's cost model, so it bounds what better estimation buys "
+             "within that model; a negative regret means the planner's beliefs did better than the truth there "
+             "(docs/model.md, \"The oracle\"). Tracking: mean |P used - true P| over the decisions of an episode, "
+             "averaged over the episodes.", ""]
+    head = ["cell", "planner", "N", *REGRET_SHOWN.values(), "tracking P_follow", "tracking P_error"]
+    rows = [[r["cell"], r["planner"], str(r["n"]), *(_ci(r, m) for m in REGRET_SHOWN),
+             _num(r["tracking_p_f"]), _num(r["tracking_p_e"])] for r in df.to_dict("records")]
+    lines.append(tables.markdown(pd.DataFrame(rows, columns=head)))
+    return "\n".join(lines) + "\n"
