@@ -44,6 +44,9 @@ def test_the_entry_point_lists_every_benchmark_and_refuses_an_unknown_one():
     assert all(callable(importlib.import_module(mod).main) for mod, _ in entry.BENCHMARKS.values())
 
 
+@pytest.mark.slow
+
+
 def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
     """The CI run of ``make bench``'s benchmark, with a second variant that must change no record."""
     out = tmp_path / "quick.json"
@@ -87,6 +90,9 @@ def test_memory_reads_the_peak_rss_of_the_child_and_measures_hrcsim_run(tmp_path
     cmd = memory.command(6, tmp_path, ["batch_size=2"])
     assert cmd[1:] == ["-m", "hrcsim.cli", "run", "n_humans=6", "dynamics=event", f"out={tmp_path}", "quiet=true",
                        "batch_size=2"]
+
+
+@pytest.mark.slow
 
 
 def test_overhead_quick_splits_the_planner_time_in_process_and_in_the_workers(tmp_path):

@@ -20,6 +20,9 @@ def hrcsim(*args, cwd=None):
     )
 
 
+@pytest.mark.slow
+
+
 def test_run_writes_parquet_and_prints_summary(tmp_path):
     out = tmp_path / "cell"
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.4", "planner=adaptive", "n_humans=3", "seed=0",
@@ -63,6 +66,7 @@ def test_help_lists_config_groups():
         ("devices=3", ["devices='3'", "1 to 1"]),  # more devices than JAX sees (one CPU here)
     ],
 )
+@pytest.mark.slow
 def test_bad_input_fails_before_work_with_a_message(override, words, tmp_path):
     p = hrcsim("run", override, f"out={tmp_path}")
     assert p.returncode != 0
@@ -89,6 +93,9 @@ def test_unknown_command():
     assert p.returncode == 2 and "unknown command" in p.stderr
 
 
+@pytest.mark.slow
+
+
 def test_render_writes_gantt_and_beliefs(tmp_path):
     p = hrcsim("render", "human.p_follow=0.3", "human.p_error=0.4", "episode_index=2", f"out={tmp_path}",
                "solver.processes=1", "render.frames=false", "render.gif=false")  # pictures: test_render.py
@@ -97,6 +104,9 @@ def test_render_writes_gantt_and_beliefs(tmp_path):
         assert (tmp_path / name).stat().st_size > 0
     acts = pd.read_csv(tmp_path / "actions.csv")
     assert {"H1", "R1"} <= set(acts.action)
+
+
+@pytest.mark.slow
 
 
 def test_render_with_more_devices_than_jax_sees_fails_with_a_message(tmp_path):
@@ -136,6 +146,7 @@ FAST = ["dynamics=event", "n_humans=2", "solver.processes=1", "quiet=true"]  # q
     ],
     ids=lambda x: " ".join(x)[:60] if isinstance(x, list) else None,
 )
+@pytest.mark.slow
 def test_issue14_refused_at_once_with_exit_2(args, words, tmp_path):
     cwd, out = tmp_path / "cwd", tmp_path / "out"
     cwd.mkdir()
@@ -149,6 +160,9 @@ def test_issue14_refused_at_once_with_exit_2(args, words, tmp_path):
         assert w in p.stderr
     assert "+human" not in p.stderr and "_schema" not in p.stderr  # no Hydra advice, no internal options
     assert not out.exists() and not any(cwd.iterdir())  # nothing ran, nothing was written
+
+
+@pytest.mark.slow
 
 
 def test_multirun_runs_every_checked_cell(tmp_path):
@@ -209,6 +223,7 @@ def test_a_command_without_its_arguments_prints_usage_and_exits_2(command, word)
                                   ["study", "'scenario.pattern=B"], ["offline", "human.speed=[1,"],
                                   ["run", "--config-name=nope"], ["run", "--config-dir=/nonexistent/conf"],
                                   ["run", "--no-such-option"]])
+@pytest.mark.slow
 def test_hydra_override_and_option_errors_exit_2(args, tmp_path):
     p = hrcsim(*args, cwd=tmp_path)
     assert p.returncode == 2, (p.stdout, p.stderr)
@@ -276,6 +291,9 @@ def test_an_interrupt_dropped_in_a_callback_is_delivered_again(mode, wait_s, out
     assert p.stdout.strip() == outcome, (p.stdout, p.stderr)
 
 
+@pytest.mark.slow
+
+
 def test_a_reader_that_goes_away_neither_breaks_a_command_nor_loses_its_run(tmp_path):
     """``hrcsim --help | head -1`` and ``hrcsim run ... | head -1``: no traceback, and the run finishes."""
     for args in (["--help"], ["run", "--help"]):
@@ -288,6 +306,9 @@ def test_a_reader_that_goes_away_neither_breaks_a_command_nor_loses_its_run(tmp_
                        timeout=600, executable="/bin/bash")
     assert p.returncode == 0 and "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
     assert (out / "manifest.json").exists()
+
+
+@pytest.mark.slow
 
 
 def test_a_logged_run_says_it_compiles_and_keeps_library_chatter_out(tmp_path):

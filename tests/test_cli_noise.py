@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import subprocess
 import sys
 
@@ -10,6 +12,9 @@ NOISE = ("Failed to import warp", "Failed to import mujoco_warp", "OpenGL_accele
 
 def hrcsim(*args):
     return subprocess.run([sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
 
 
 def test_render_with_mjx_prints_no_library_noise_and_keeps_it_as_debug_records(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import os
 import re
 import select
@@ -45,6 +47,9 @@ def on_pty(args: list[str]) -> tuple[int, str]:
     return p.returncode, text
 
 
+@pytest.mark.slow
+
+
 def test_run_on_a_terminal_draws_progress(tmp_path):
     rc, text = on_pty([*RUN, f"out={tmp_path / 'cell'}"])
     assert rc == 0, text
@@ -54,6 +59,9 @@ def test_run_on_a_terminal_draws_progress(tmp_path):
     assert counts == sorted(counts) and counts[-1] == 50
     assert "ep/s" in text  # a rate
     assert text.count("compiling round functions") <= 1
+
+
+@pytest.mark.slow
 
 
 def test_run_in_a_pipe_is_quiet(tmp_path):
@@ -66,6 +74,9 @@ def test_run_in_a_pipe_is_quiet(tmp_path):
     assert "makespan" in p.stdout  # the summary itself is there
 
 
+@pytest.mark.slow
+
+
 def test_a_launcher_worker_on_the_terminal_logs_instead_of_drawing(tmp_path):
     """A process started by another hrcsim (a joblib worker, a local Ray job) does not redraw its bars."""
     master, slave = os.openpty()
@@ -76,6 +87,9 @@ def test_a_launcher_worker_on_the_terminal_logs_instead_of_drawing(tmp_path):
     text = _read(master, p)
     assert p.returncode == 0, text
     assert not BAR.search(text) and "makespan" in text
+
+
+@pytest.mark.slow
 
 
 def test_quiet_on_a_terminal_draws_nothing(tmp_path):

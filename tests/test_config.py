@@ -123,6 +123,7 @@ def hrcsim(*args, cwd):
 
 
 @pytest.mark.parametrize("key", _sample())
+@pytest.mark.slow
 def test_a_generated_bad_value_exits_2_through_the_cli_before_anything_is_written(key, tmp_path):
     value = validate.check_of(key).bad()[0]
     cwd, out = tmp_path / "cwd", tmp_path / "out"

@@ -46,6 +46,9 @@ def installed(tmp_path_factory):
     return env_dir, work
 
 
+@pytest.mark.slow
+
+
 def test_every_module_imports_from_the_installed_package(installed):
     env_dir, work = installed
     code = (
@@ -57,6 +60,9 @@ def test_every_module_imports_from_the_installed_package(installed):
     out = _sh([str(env_dir / "bin" / "python"), "-c", code], cwd=work).split()
     assert Path(out[-2]).is_relative_to(env_dir), out  # the installed copy, not the repository
     assert int(out[-1]) >= 40
+
+
+@pytest.mark.slow
 
 
 def test_run_and_sweep_work_from_the_installed_package(installed):

@@ -88,6 +88,9 @@ def hrcsim(*args, cwd):
                           timeout=600)
 
 
+@pytest.mark.slow
+
+
 def test_a_callback_on_the_command_line_runs_only_with_trust(tmp_path):
     """``builtins.open(victim, 'w')`` as a callback: refused (the file kept), and run with --trust."""
     victim = tmp_path / "victim.txt"
@@ -103,6 +106,9 @@ def test_a_callback_on_the_command_line_runs_only_with_trust(tmp_path):
     p = hrcsim("run", "--trust", *cell, *attack, cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert victim.read_text() == ""  # the switch is what stood in the way
+
+
+@pytest.mark.slow
 
 
 def test_a_sweep_file_that_copies_itself_into_a_pth_file_is_refused(tmp_path):

@@ -190,6 +190,7 @@ def test_sim2022_stock_must_cover_the_pattern():
     (["episode.timeout_s=5"], "longer than episode.timeout_s=5: no episode could finish"),
     (["solver.cost_scale=2147483647"], "solver.cost_scale=2147483647: must be an integer >= 1 and <= 1000000"),
 ])
+@pytest.mark.slow
 def test_rules_across_keys(overrides, words):
     with pytest.raises(validate.ConfigError) as e:
         validate.check(compose_cfg(*overrides))

@@ -50,6 +50,9 @@ def verified(folder: Path) -> dict:
 # --- one writer per folder -------------------------------------------------------------------
 
 
+@pytest.mark.slow
+
+
 def test_two_runs_started_together_on_one_out_one_is_refused_naming_the_holder(tmp_path):
     out = tmp_path / "cell"
     cwd = tmp_path / "cwd"
@@ -74,6 +77,9 @@ def test_two_runs_started_together_on_one_out_one_is_refused_naming_the_holder(t
     assert m["n_humans"] == n_win and m["rows"] == n_win
     assert not (out / HOLDER).exists()  # the lock's side file goes with the lock
     assert_cwd_clean(cwd)
+
+
+@pytest.mark.slow
 
 
 def test_a_folder_held_by_another_process_is_refused_for_every_command(tmp_path):
@@ -221,6 +227,7 @@ def test_unwritable_out_is_refused_before_any_work(tmp_path):
 
 
 @pytest.mark.parametrize("command", ["study", "render", "replay", "sweep", "run -m"])
+@pytest.mark.slow
 def test_every_command_refuses_an_unwritable_out_before_any_work(tmp_path, command):
     cwd = tmp_path / "cwd"
     bad = SYS_OUT if _sys_refuses() else Path("/dev/null/x")
@@ -245,6 +252,9 @@ def test_every_command_refuses_an_unwritable_out_before_any_work(tmp_path, comma
 
 
 # --- no silent replacement -------------------------------------------------------------------
+
+
+@pytest.mark.slow
 
 
 def test_other_config_over_out_is_refused_unless_overwrite(tmp_path):
@@ -275,6 +285,9 @@ def test_other_config_over_out_is_refused_unless_overwrite(tmp_path):
     assert_cwd_clean(cwd)
 
 
+@pytest.mark.slow
+
+
 def test_a_partial_folder_without_a_manifest_is_recomputed_and_said_so(tmp_path):
     out, cwd = tmp_path / "cell", tmp_path / "cwd"
     out.mkdir()
@@ -283,6 +296,9 @@ def test_a_partial_folder_without_a_manifest_is_recomputed_and_said_so(tmp_path)
     assert p.returncode == 0, p.msg
     assert "holds files but no record of a finished run" in p.stdout and "episodes.parquet" in p.stdout
     assert verified(out)["rows"] == 2
+
+
+@pytest.mark.slow
 
 
 def test_study_and_render_refuse_to_replace_another_configs_output(tmp_path):
@@ -304,6 +320,9 @@ def test_study_and_render_refuse_to_replace_another_configs_output(tmp_path):
     assert_cwd_clean(cwd)
 
 
+@pytest.mark.slow
+
+
 def test_a_sweep_refuses_cells_of_another_config_and_locks_its_folder(tmp_path):
     cwd, out = tmp_path / "cwd", tmp_path / "sweep"
     f = tmp_path / "one.yaml"
@@ -322,6 +341,9 @@ def test_a_sweep_refuses_cells_of_another_config_and_locks_its_folder(tmp_path):
 
 
 # --- nothing outside out= --------------------------------------------------------------------
+
+
+@pytest.mark.slow
 
 
 def test_no_results_folder_in_the_working_folder_when_out_is_given(tmp_path):

@@ -42,6 +42,7 @@ def _entry(kind: str, tmp_path):
 
 
 @pytest.mark.parametrize("kind", ["run", "sweep", "study"])
+@pytest.mark.slow
 def test_a_changed_key_is_recorded_hashed_and_disclosed(tmp_path, kind):
     out = _entry(kind, tmp_path)
     m = json.loads((out / "manifest.json").read_text())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import json
 import subprocess
 import sys
@@ -17,6 +19,9 @@ FAST = ["n_humans=3", "dynamics=event", "solver.processes=1", "quiet=true"]
 def hrcsim(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "hrcsim.cli", *args], capture_output=True, text=True,
                           timeout=600, cwd=cwd)
+
+
+@pytest.mark.slow
 
 
 def test_study_writes_cell_folders_that_report_reads_and_that_equal_run(tmp_path):
@@ -52,6 +57,9 @@ def test_study_writes_cell_folders_that_report_reads_and_that_equal_run(tmp_path
     assert (out / "table3.md").exists() and (out / "figures" / "color_split.png").exists()
 
 
+@pytest.mark.slow
+
+
 def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
     """A study cell's manifest holds the planner the batch ran (the scenario preset's and the
     command line's planner keys), so hrcsim run of that cell with the same keys finds it done."""
@@ -67,6 +75,9 @@ def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.8", "planner=nonadaptive_e0", *keys, *FAST,
                f"out={out / 'pf0.3_pe0.8_nonadaptive_e0'}")
     assert p.returncode == 0 and "skipped" in p.stdout, p.stdout + p.stderr  # the same config, the same hash
+
+
+@pytest.mark.slow
 
 
 def test_study_into_a_sweep_folder_of_another_config_is_refused(tmp_path):

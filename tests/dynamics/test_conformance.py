@@ -123,6 +123,7 @@ def test_the_engine_does_not_ask_which_backend_runs():
 
 
 # ------------------------------------------------------------------- one episode
+@pytest.mark.slow
 def test_backend_state_initialises_under_jit(built, batch):
     _, eng = built
     phys = jax.jit(eng.dyn.init_state)()
@@ -188,6 +189,7 @@ def test_robot_red_light_lies_inside_the_action(built, batch):
 
 
 # ------------------------------------------------------------------------ a round
+@pytest.mark.slow
 def test_one_round_runs_under_jit(built, batch):
     _, eng = built
     ep, s0 = batch

@@ -30,6 +30,9 @@ def trips(sim):
     return cases, jax.device_get(out)
 
 
+@pytest.mark.slow
+
+
 def test_round_trip_transient_matches_stepped_room(sim, trips):
     cases, out = trips
     for b, (a, i, v) in enumerate(cases):

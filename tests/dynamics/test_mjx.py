@@ -35,6 +35,9 @@ def batch():
     return _run()
 
 
+@pytest.mark.slow
+
+
 def test_episodes_end_done_with_physical_measures(batch):
     cfg, r = batch
     df = r.episodes

@@ -83,6 +83,9 @@ def test_kitting_scene_is_unchanged():
         room_lib.load_world("moon")
 
 
+@pytest.mark.slow
+
+
 def test_round_trips_take_distance_over_speed(room):
     sim = mjx_trip.TripSim(room)
     home = sim.home()
@@ -118,6 +121,9 @@ def batch():
         cells.append(population.cell_from_config(c.human, c.planner))
     cfg = _cfg()
     return cfg, simulate.simulate(cfg, cells, 3)
+
+
+@pytest.mark.slow
 
 
 def test_episodes_end_done(batch):

@@ -73,6 +73,9 @@ def both():
     return cfg, plain, traced, records
 
 
+@pytest.mark.slow
+
+
 def test_the_traced_loop_gives_the_batch_loops_states(both):
     _, plain, traced, _ = both
     assert len(plain) == len(traced) == ROUNDS

@@ -51,6 +51,9 @@ def _leg(room, agent, place):
 ALL_TRIPS = [(a, i) for a, places in enumerate(room_lib.PLACES) for i in range(len(places))]
 
 
+@pytest.mark.slow
+
+
 def test_round_trips_at_default_speeds(sim, home, batch_round_trip):
     agents = jnp.asarray([a for a, _ in ALL_TRIPS], jnp.int32)
     places = jnp.asarray([i for _, i in ALL_TRIPS], jnp.int32)
@@ -171,6 +174,9 @@ def test_clearance_and_red_light(sim, home):
     assert not bool(T.red_light_on(jnp.asarray(sim.room.stand(R, "RT1")), sim.sa_stand[R]))
     moved = sim.with_positions(home, jnp.asarray([sim.room.stand(H, "HT1"), sim.room.stand(R, "RT2")]))
     assert np.allclose(np.asarray(sim.positions(moved)), [sim.room.stand(H, "HT1"), sim.room.stand(R, "RT2")])
+
+
+@pytest.mark.slow
 
 
 def test_mjx_matches_c_mujoco(sim):

@@ -154,6 +154,7 @@ RANDOM_CASES = [
 
 @pytest.mark.parametrize("cfg", RANDOM_CASES, ids=lambda c: f"f{c.grid_f}e{c.grid_e}k{c.window}"
                          f"{'n' if c.normalise_transition else 'u'}g{c.forgetting}")
+@pytest.mark.slow
 def test_random_sequences_match_reference(cfg):
     n, length = 48, 60
     rng = np.random.default_rng(1234 + cfg.grid_f * 31 + cfg.grid_e + cfg.window)
@@ -492,6 +493,7 @@ def _stress(params, window, n, length, key):
 @pytest.mark.parametrize("cfg", [cfg_with(grid_f=6, grid_e=11),
                                  cfg_with(grid_f=11, grid_e=11, normalise_transition=False)],
                          ids=["f6e11n", "f11e11u"])
+@pytest.mark.slow
 def test_many_long_sequences_stay_finite_and_normalised(cfg):
     n, length = 100_000, 200
     params = est.make_params(cfg)

@@ -87,6 +87,9 @@ def study_dir(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
+
+
 def test_report_writes_tables_findings_and_figures(study_dir):
     r = report.build(study_dir)
     t3 = (study_dir / "table3.md").read_text()
@@ -118,6 +121,9 @@ def test_report_writes_tables_findings_and_figures(study_dir):
                  "drift_beliefs"):
         png = study_dir / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+@pytest.mark.slow
 
 
 def test_figures_have_no_cut_or_overlapping_text(study_dir, tmp_path, caplog):
@@ -276,6 +282,7 @@ def test_findings_and_tables_name_the_world_and_options(tmp_path, world):
     ({"dynamics": {"name": "event"}}, {"dynamics": {"name": "mjx"}}, N),
     ({}, {}, 10),  # n_humans
 ])
+@pytest.mark.slow
 def test_cells_of_two_groups_are_reported_apart(tmp_path, a, b, n_b):
     rng = np.random.default_rng(0)
     for p in ("adaptive", "nonadaptive_e0"):
@@ -423,6 +430,9 @@ def ratio_dir(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
+
+
 def test_time_ratio_view_writes_each_finding_at_each_ratio(ratio_dir):
     r = report.build(ratio_dir)
     col = r["collection"]
@@ -464,6 +474,9 @@ def test_time_ratio_sweep_file_plans_the_27_cells_at_five_ratios():
     groups = report.group_cells(fake)
     assert [g.ratio for g in groups] == [1.0, 1.5, 2.0, 3.0, 4.5]
     assert all(len(g.cells) == 27 for g in groups)
+
+
+@pytest.mark.slow
 
 
 def test_the_report_folder_is_checked_and_locked_before_anything_is_written(tmp_path):

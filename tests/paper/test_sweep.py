@@ -47,6 +47,9 @@ def cell_dirs(root: Path) -> list[Path]:
 # --- sweep files and cell names (no simulation) ----------------------------------------------
 
 
+@pytest.mark.slow
+
+
 def test_shipped_sweeps_plan_without_errors():
     for f, n_cells in (("paper_tables", 27), ("sensitivity", 9), ("changing_humans", 21)):
         grids, cells, varying = sweep.plan(sweep.load_spec(REPO / "sweeps" / f"{f}.yaml"), ["n_humans=3"])
@@ -111,6 +114,7 @@ def test_bad_sweep_file_is_refused(tmp_path):
         ("params:\n  planner: [adaptive, greedy]\n", [], ["greedy"]),
     ],
 )
+@pytest.mark.slow
 def test_bad_config_fails_before_any_cell_runs(tmp_path, file_text, overrides, words):
     out = tmp_path / "sweep"
     p = hrcsim("sweep", str(sweep_file(tmp_path, file_text)), *overrides, "n_humans=2", f"out={out}", timeout=120)

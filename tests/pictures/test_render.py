@@ -81,6 +81,9 @@ def _rgb(rgba):
     return np.asarray(rgba[:3], np.float64) * 255
 
 
+@pytest.mark.slow
+
+
 def test_cli_writes_every_file(episode):
     out, p = episode
     for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet", "room.gif"):
@@ -211,6 +214,7 @@ def test_frame_times_cover_the_episode_within_the_cap():
         ("episode_index=-1", ["episode_index=-1", ">= 0"]),
     ],
 )
+@pytest.mark.slow
 def test_bad_render_values_fail_with_a_message(override, words, tmp_path):
     p = hrcsim("render", override, f"out={tmp_path}")
     assert p.returncode == 2
@@ -219,6 +223,9 @@ def test_bad_render_values_fail_with_a_message(override, words, tmp_path):
     for w in words:
         assert w in msg
     assert not (tmp_path / "gantt.png").exists()
+
+
+@pytest.mark.slow
 
 
 def test_a_gl_backend_that_cannot_render_is_a_clear_error(tmp_path):

@@ -89,6 +89,9 @@ def _playback(cfg, traced, speed):
                            cfg.dynamics.robot_speed_mps, cfg.dynamics.red_light_zone_m, trace=traced)
 
 
+@pytest.mark.slow
+
+
 def test_the_traced_rollout_is_the_simulated_episode(batch_run, traced):
     pd.testing.assert_frame_equal(traced.actions.reset_index(drop=True), batch_run.actions.reset_index(drop=True))
     assert traced.t[0] == 0 and traced.t[-1] == pytest.approx(float(batch_run.episodes.t_end.iloc[0]))
@@ -138,6 +141,9 @@ def _legs(traced, dyn, acts, agent, walking_phase, first):
         if len(out) == first:
             break
     return out
+
+
+@pytest.mark.slow
 
 
 def test_traced_legs_are_the_legs_mjx_steps(cfg, batch_run, traced):
@@ -229,6 +235,7 @@ def test_cli_draws_a_mjx_episode_from_its_trace(gl, tmp_path):
 
 
 @pytest.mark.parametrize("dynamics", ["mjx", "event"])
+@pytest.mark.slow
 def test_pictures_of_another_world_are_refused_and_its_charts_drawn(tmp_path, dynamics):
     p = _hrcsim("render", "scenario=sim2022", f"dynamics={dynamics}", f"out={tmp_path / 'pics'}")
     assert p.returncode == 2

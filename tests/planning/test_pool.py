@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import numpy as np
 
 from conftest import compose_cfg
@@ -175,6 +177,9 @@ def test_pools_of_a_process_share_their_worker_processes():
     pool.drop_executor(p2.n_procs, cfg.solver)
     assert pool.shared_executor(p2.n_procs, cfg.solver) is not ex
     pool.shutdown_executors()
+
+
+@pytest.mark.slow
 
 
 def test_non_adaptive_episodes_get_the_fixed_allocation_rule():

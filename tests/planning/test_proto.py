@@ -127,6 +127,7 @@ def test_no_schedule_and_infeasible_allocation_agree(models):
 
 
 @pytest.mark.parametrize("scenario", ["sim2022", "kitting"])
+@pytest.mark.slow
 def test_episode_tables_are_byte_equal_on_both_build_paths(tmp_path, scenario):
     files = {}
     for build in pm.BUILDS:

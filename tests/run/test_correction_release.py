@@ -85,6 +85,7 @@ def _replay(g, release_at_start: bool, stock0: int):
 
 
 @pytest.mark.parametrize("on", [False, True])
+@pytest.mark.slow
 def test_correction_release_keeps_the_log_consistent(on):
     cfg, r = _run(on)
     df, a = r.episodes, r.actions

@@ -49,6 +49,9 @@ def test_small_batch_completes_and_conserves_blocks():
     assert (df.makespan > 0).all()
 
 
+@pytest.mark.slow
+
+
 def test_same_seed_identical_and_batch_size_independent():
     cells = None
     cfg, a = _run(12, "human.p_follow=0.6", "human.p_error=0.4", "seed=3")
@@ -135,6 +138,7 @@ def _walk_durations(r, act):
 
 
 @pytest.mark.parametrize("kin", ["nominal", "room"])
+@pytest.mark.slow
 def test_event_kinematics_walk_times(kin):
     """nominal: the kitting room's (paper §IV-A) (round trip + d_handle) / v exactly; room: plus the servo transient of two legs."""
     from hrcsim.model import scenario as scenario_mod
@@ -234,6 +238,7 @@ def test_a_start_delay_shifts_the_whole_episode():
 
 
 @pytest.mark.parametrize("first_plan_after", ["action", "own_move"])
+@pytest.mark.slow
 def test_the_robots_first_plan_waits_through_the_humans_assignments(first_plan_after):
     """robot.first_plan_after=own_move (the study robot's code): a human that opens with assignments to
     the robot gets no plan before its first other decision; with `action` the robot plans at the first."""

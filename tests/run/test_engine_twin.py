@@ -238,6 +238,7 @@ def _compare(row, eng_rows, ep, twin, planner, n_decisions) -> str | None:
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.slow
 def test_engine_matches_its_twin(case):
     name, overrides, seeds, n, change, want_acts, want_statuses = case
     base = ("dynamics=event", "solver.processes=1", *overrides)

@@ -5,6 +5,8 @@ guard that turns a ``UserError`` into exit code 2), with a few humans under dyna
 
 from __future__ import annotations
 
+import pytest
+
 import json
 
 import pandas as pd
@@ -34,6 +36,9 @@ def read_manifest(out) -> dict:
 
 def config_hash(out, *overrides) -> str:
     return manifest.config_hash(manifest.config_dict(compose([*BASE, f"out={out}", *overrides])))
+
+
+@pytest.mark.slow
 
 
 def test_fallback_plans_past_the_allowed_share_fail_the_run_after_writing(tmp_path, capsys):
@@ -116,6 +121,9 @@ def test_a_degraded_cell_is_not_verified_and_says_why(tmp_path):
     assert not v.ok and "degraded" in v.reason and "3 greedy fallback plans" in v.reason
     (tmp_path / manifest.NAME).write_text("{not json")
     assert manifest.verify(tmp_path, "abc").reason == "manifest unreadable"
+
+
+@pytest.mark.slow
 
 
 def test_a_cell_whose_episodes_time_out_is_degraded_not_reported_as_zeros(tmp_path, capsys):

@@ -6,6 +6,8 @@ JAX fixes its device list when it starts, so the forced two-device CPU
 
 from __future__ import annotations
 
+import pytest
+
 import json
 import os
 import subprocess
@@ -44,6 +46,9 @@ CHILD = textwrap.dedent(
     print("RESULT " + json.dumps(out))
     """
 )
+
+
+@pytest.mark.slow
 
 
 def test_two_forced_cpu_devices_shard_the_batch_and_give_identical_records(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from conftest import compose_cfg
 from hrcsim.planning import pool
 from hrcsim.run import population, simulate
@@ -33,6 +35,9 @@ def test_a_reused_engine_gives_the_records_of_a_fresh_one():
     again = simulate.simulate(cfg, [cell], 6).episodes
     cols = [c for c in fresh.columns if c != "cache_hits"]
     assert fresh[cols].equals(again[cols])
+
+
+@pytest.mark.slow
 
 
 def test_only_the_first_run_of_an_engine_at_a_batch_shape_reports_compilation():
