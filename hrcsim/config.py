@@ -540,6 +540,10 @@ class DriftConfig:
                                          "fraction of spots placed correctly when the change happens")
     p_follow: Optional[float] = param(None, Maybe(PROB, "unchanged"), "human.p_follow after the change")
     p_error: Optional[float] = param(None, Maybe(PROB, "unchanged"), "human.p_error after the change")
+    to_fraction: Optional[float] = param(
+        None, Maybe(PROB, "a step change at at_fraction"),
+        "fraction of spots placed correctly when a gradual change is complete: from at_fraction to it the human's "
+        "values move linearly (in that fraction) to the drift values (docs/humans.md)")
 
 
 @dataclass

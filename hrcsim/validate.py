@@ -244,6 +244,20 @@ def _drift_needs_a_time(c):
                        "(when the change happens)")
 
 
+@rule("human.drift.at_fraction", "human.drift.to_fraction")
+def _gradual_drift_ends_after_it_starts(c):
+    """A gradual change (human.drift.to_fraction) needs a start (at_fraction) before its end."""
+    d = c.human.drift
+    if d.to_fraction is None:
+        return
+    if d.at_fraction is None:
+        yield (f"human.drift.to_fraction={d.to_fraction!r}: a gradual change needs its start, "
+               "human.drift.at_fraction")
+    elif d.to_fraction < d.at_fraction:
+        yield (f"human.drift.to_fraction={d.to_fraction!r}: the change would end before it starts "
+               f"(human.drift.at_fraction={d.at_fraction!r}); allowed: at_fraction to 1")
+
+
 @rule("human.drift.at_fraction", "human.drift.p_follow", "human.drift.p_error")
 def _drift_needs_a_target(c):
     """A drift time needs a drift target (human.drift.p_follow and/or p_error)."""

@@ -22,6 +22,7 @@ class HumanParams(NamedTuple):
     p_error: jax.Array
     speed: jax.Array
     drift_at: jax.Array  # fraction of spots placed correctly when the drift happens; > 1 = never
+    drift_to: jax.Array  # above drift_at: the change is linear in that fraction up to here; else a step
     p_follow_after: jax.Array
     p_error_after: jax.Array
     # Chance that an own move is an assignment; NaN = g(p_follow). Shape () or (3,): [the first move
@@ -35,6 +36,13 @@ class HumanParams(NamedTuple):
     # previous action ended; it is free meanwhile (0 for the paper's human; the study population's fitted
     # think time, docs/study.md).
     think_s: jax.Array
+
+
+def drift_weight(frac, at, to):
+    """How far a gradual change has gone at a fraction ``frac`` of spots placed correctly: 0 before
+    ``at``, 1 from ``to`` on, linear between (``to`` > ``at``)."""
+    span = jnp.where(to > at, to - at, 1.0)
+    return jnp.clip((frac - at) / span, 0.0, 1.0)
 
 
 class HumanConstants(NamedTuple):

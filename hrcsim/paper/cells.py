@@ -51,6 +51,7 @@ def cells(study_cfg, planner_cfgs: dict, human_cfg) -> list[population.Cell]:
                         oracle=bool(p.oracle),
                         speed=base.speed,
                         drift_at=base.drift_at,
+                        drift_to=base.drift_to,
                         p_follow_after=base.p_follow_after,
                         p_error_after=base.p_error_after,
                     )

@@ -168,8 +168,14 @@ class Engine:
         hp = ep.human
         frac = (s.spot_state == task.PLACED_CORRECT).mean()
         drift_now = jnp.isinf(s.t_drift) & (frac >= hp.drift_at)
-        p_follow = jnp.where(drift_now, hp.p_follow_after, s.p_follow)
-        p_error = jnp.where(drift_now, hp.p_error_after, s.p_error)
+        # A step: the drift values from its time on. A gradual change (drift_to > drift_at): linear in the
+        # fraction placed correctly, from the human's own values at drift_at to the drift values at drift_to.
+        gradual = hp.drift_to > hp.drift_at
+        w = human.drift_weight(frac, hp.drift_at, hp.drift_to)
+        p_follow = jnp.where(gradual, hp.p_follow + (hp.p_follow_after - hp.p_follow) * w,
+                             jnp.where(drift_now, hp.p_follow_after, s.p_follow))
+        p_error = jnp.where(gradual, hp.p_error + (hp.p_error_after - hp.p_error) * w,
+                            jnp.where(drift_now, hp.p_error_after, s.p_error))
 
         available = self._available(s)
         idx = jnp.arange(task.N_SPOTS)

@@ -52,6 +52,7 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
         "drift_at": [np.nan if c.drift_at is None else c.drift_at for c in cells],
         "p_follow_after": [np.nan if c.p_follow_after is None else c.p_follow_after for c in cells],
         "p_error_after": [np.nan if c.p_error_after is None else c.p_error_after for c in cells],
+        "drift_to": [np.nan if c.drift_to is None else c.drift_to for c in cells],
         "t_drift": np.where(np.isfinite(t_drift), t_drift, np.nan),
         "planner": [c.planner for c in cells],
         "pattern": cfg.scenario.pattern,

@@ -33,6 +33,7 @@ class Cell:
     drift_at: float | None = None
     p_follow_after: float | None = None
     p_error_after: float | None = None
+    drift_to: float | None = None  # a gradual change ends here (fraction of spots placed correctly); None: a step
     p_assign: float | None = None  # None: g(p_follow)
     p_assign_first: float | None = None  # the episode's first move; None: p_assign
     p_assign_queued: float | None = None  # while the robot has a human-assigned subtask waiting; None: p_assign
@@ -54,6 +55,7 @@ def cell_from_config(human_cfg, planner_cfg) -> Cell:
         drift_at=None if d.at_fraction is None else float(d.at_fraction),
         p_follow_after=None if d.p_follow is None else float(d.p_follow),
         p_error_after=None if d.p_error is None else float(d.p_error),
+        drift_to=None if d.to_fraction is None else float(d.to_fraction),
         oracle=bool(planner_cfg.oracle),
     )
 
@@ -108,6 +110,7 @@ def params(table: EpisodeTable, rows: np.ndarray, seed: int) -> engine.EpisodePa
         p_error=p_error,
         speed=col("speed"),
         drift_at=col("drift_at", NEVER),
+        drift_to=col("drift_to", np.nan),
         p_follow_after=jnp.where(jnp.isnan(col("p_follow_after", np.nan)), p_follow, col("p_follow_after", np.nan)),
         p_error_after=jnp.where(jnp.isnan(col("p_error_after", np.nan)), p_error, col("p_error_after", np.nan)),
         p_assign=jnp.stack([_rate_or_p_assign(cs, "p_assign_first"), col("p_assign", np.nan),

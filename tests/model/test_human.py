@@ -221,3 +221,16 @@ def test_sim2022_wrong_color_is_another_color():
     own = (ch.act == task.H_DO) | (ch.act == task.H_ASSIGN)
     assert own.all() and ch.wrong.all()
     assert (ch.color != np.asarray(COLORS)[ch.spot]).all()
+
+
+def _drift_weight_np(frac, at, to):
+    """The gradual change's closed form: 0 before at, linear to 1 at to, 1 after."""
+    frac = np.asarray(frac, np.float64)
+    return np.where(frac <= at, 0.0, np.where(frac >= to, 1.0, (frac - at) / (to - at)))
+
+
+@pytest.mark.parametrize(("at", "to"), [(0.2, 0.6), (0.0, 1.0), (0.5, 0.55)])
+def test_the_gradual_drift_is_its_closed_form(at, to):
+    frac = np.arange(21) / 20  # every fraction of the 20 spots placed correctly
+    w = jax.jit(human.drift_weight)(jnp.asarray(frac, jnp.float32), jnp.float32(at), jnp.float32(to))
+    np.testing.assert_allclose(np.asarray(w), _drift_weight_np(frac, at, to), rtol=0, atol=1e-6)

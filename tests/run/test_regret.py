@@ -80,3 +80,19 @@ def test_oracle_needs_its_name():
 
     with pytest.raises(Exception, match="planner.oracle=True"):
         validate.check(compose_cfg("planner=adaptive", "planner.oracle=true"))
+
+
+def test_a_gradual_drift_moves_the_humans_values_along_the_path():
+    # The oracle plans with the human's current values, so its trajectory shows them decision by decision.
+    cfg = compose_cfg("scenario=sim2022", "planner=oracle", "human.p_follow=0.3", "human.p_error=0.8",
+                      "human.drift.at_fraction=0.2", "human.drift.to_fraction=0.8", "human.drift.p_follow=0.9",
+                      "human.drift.p_error=0.2")
+    r = simulate.simulate(cfg, [population.cell_from_config(cfg.human, cfg.planner)], 6)
+    assert (r.episodes.drift_to == 0.8).all()
+    for _, g in r.trajectories.groupby("row"):
+        pf, pe = g.sort_values("t").p_f.to_numpy(), g.sort_values("t").p_e.to_numpy()
+        assert pf[0] == pytest.approx(0.3) and pe[0] == pytest.approx(0.8)
+        assert (np.diff(pf) >= -1e-6).all() and (np.diff(pe) <= 1e-6).all()  # monotone along the path
+        assert ((pf > 0.3 + 1e-3) & (pf < 0.9 - 1e-3)).any()  # values between the ends occur
+        # On the path p_follow and p_error move together: (p_f - 0.3) / 0.6 = (0.8 - p_e) / 0.6.
+        np.testing.assert_allclose((pf - 0.3) / 0.6, (0.8 - pe) / 0.6, atol=1e-5)
