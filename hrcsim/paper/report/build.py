@@ -17,7 +17,7 @@ from hrcsim.paper.report import figures as figs
 from hrcsim.paper.report.agreement import agreement_all, agreement_markdown, band_sentence
 from hrcsim.paper.report.collect import (RATIO_KEY, Collection, Group, collect, effective_values, sub_collection,
                                          table_cells, world_block, world_options, world_sentence)
-from hrcsim.paper.report.common import GROUP_DIR, METRIC_SHORT, ReportError, n_note, small_n_note, verdict
+from hrcsim.paper.report.common import GROUP_DIR, METRIC_SHORT, ORACLE, ReportError, n_note, small_n_note, verdict
 from hrcsim.paper.report.findings import FINDING_SHORT, findings, findings_markdown
 from hrcsim.paper.report.match import PAPER_N, MATCH_NOTE, match_counts, paper_match, paper_match_markdown
 from hrcsim.paper.report.ratio import ratio_view
@@ -180,7 +180,7 @@ def build(root, out=None, figures: bool = True) -> dict:
             written.update({f"{GROUP_DIR}/{g.slug}/{k}": v for k, v in results[g.key]["written"].items()})
         written.update(_groups_index(col, results, out))
         written.update(ratio_view(col, results, out, figures))
-    if any(c.planner == regret.ORACLE for c in col.cells):
+    if any(c.planner == ORACLE for c in col.cells):
         rt = regret.regret_table(col)
         rt.to_csv(out / "regret.csv", index=False)
         (out / "regret.md").write_text(regret.regret_markdown(col, rt))

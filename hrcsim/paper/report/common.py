@@ -14,6 +14,7 @@ ALPHA = 0.05  # the paper's significance level
 PF_LEVELS = (0.3, 0.6, 0.9)
 PE_LEVELS = (0.1, 0.4, 0.8)
 ADAPTIVE = "adaptive"
+ORACLE = "oracle"  # the bound the other planners' regret is measured against (regret.md)
 NONADAPTIVE = ("nonadaptive_e0", "nonadaptive_e035")
 PLANNERS = (*NONADAPTIVE, ADAPTIVE)
 PLANNER_LABEL = {

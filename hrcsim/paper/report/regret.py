@@ -15,10 +15,9 @@ import pandas as pd
 
 from hrcsim import tables
 from hrcsim.paper.report.collect import Cell, Collection
-from hrcsim.paper.report.common import DIGITS
+from hrcsim.paper.report.common import DIGITS, ORACLE
 from hrcsim.run import regret as regret_lib
 
-ORACLE = "oracle"
 REGRET_SHOWN = {"n_human_errors": "errors", "makespan": "makespan, s", "human_idle_s": "human idle, s",
                 "n_assigned_to_human": "assigned to human"}
 
