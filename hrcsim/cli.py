@@ -37,8 +37,6 @@ EXIT_INTERNAL = 1  # an error of hrcsim itself (Python's and Hydra's code for an
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 EXIT_TERMINATED = 143  # 128 + SIGTERM
 EXIT_INCOMPLETE = EXIT_INTERNAL  # a sweep that ended with cells missing (a cell failed)
-# A Ctrl-C dropped in a finalizer is raised again this long after (the callback has returned by then).
-REDELIVER_AFTER_S = 0.05
 
 SWEEP_USAGE = """usage: hrcsim sweep FILE [out=DIR] [--dry-run] [--trust] [hydra overrides]
 
@@ -102,11 +100,18 @@ def _fail(msg: str):
 
 
 def _guarded(fn, *args):
-    """``fn(*args)``, with a user's mistake turned into its message and exit code 2."""
+    """``fn(*args)``, with a user's mistake turned into its message and exit code 2, and an error raised
+    after a signal arrived turned back into that signal (``hrcsim.app.interrupts``)."""
+    from hrcsim.app import interrupts
+
     try:
         return fn(*args)
     except UserError as exc:
         _fail(str(exc))
+    except Exception:
+        if interrupts.received():
+            raise KeyboardInterrupt() from None  # the error a signal caused: the signal, without a traceback
+        raise
 
 
 def _quiet_libraries() -> None:
@@ -265,42 +270,6 @@ COMMANDS = {"offline": cmd_offline, "replay": cmd_replay, "sweep": cmd_sweep, "r
 HYDRA_APPS = {"run": task_run, "study": task_study, "render": task_render}
 
 
-def redeliver_lost_interrupts() -> None:
-    """Make a Ctrl-C stop the command wherever it lands.
-
-    Python prints and drops a KeyboardInterrupt raised inside a finalizer or a weakref callback
-    (it goes to ``sys.unraisablehook``), and the command would run on as if never interrupted.
-    This hook delivers it to the main thread again, from a thread of its own started without
-    waiting (the hook must not block: the interrupt would land in it), REDELIVER_AFTER_S later, so
-    that it is raised once that callback has returned, like an interrupt anywhere else. Other
-    unraisable errors go to the previous hook."""
-    import _thread
-    import time
-
-    previous = sys.unraisablehook
-
-    def later():
-        time.sleep(REDELIVER_AFTER_S)
-        _thread.interrupt_main()
-
-    def hook(unraisable):
-        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
-            _thread.start_new_thread(later, ())
-            return
-        previous(unraisable)
-
-    sys.unraisablehook = hook
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (a scheduler's kill, ``kill PID``), raised in the main thread as a Ctrl-C is, so that the
-    same clean-up runs: temp files removed, finished cells kept."""
-
-
-def _terminate(signum, frame):
-    raise Terminated()
-
-
 class PipeSafe:
     """A standard stream whose reader may go away (``hrcsim run ... | head -1``): once a write finds the pipe
     closed, the stream is pointed at /dev/null and the command runs on to its manifest, silently."""
@@ -334,20 +303,33 @@ class PipeSafe:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import signal
+    from hrcsim.app import interrupts
 
-    redeliver_lost_interrupts()
-    signal.signal(signal.SIGTERM, _terminate)
+    interrupts.install()
     sys.stdout = PipeSafe(sys.stdout)
     try:
-        return _main(argv)
-    except KeyboardInterrupt as exc:
-        # Every table goes to a temp file renamed only when complete, and a cell's manifest
-        # is written last: what an interrupt leaves is either finished or recomputed next time.
-        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
-        print(f"hrcsim: {what}; no partial result file was written (a cell without a verified "
-              "manifest.json is recomputed when the command is run again)", file=sys.stderr, flush=True)
-        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+        code = _main(argv)
+    except KeyboardInterrupt:
+        return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
+    except SystemExit as exc:
+        # a signal that a library's error path turned into another error still ends as a signal
+        if interrupts.received() and exc.code not in (0, None):
+            return _stopped(interrupts.received())
+        raise
+    if interrupts.received() and code != 0:
+        return _stopped(interrupts.received())
+    return code
+
+
+def _stopped(what: str) -> int:
+    """The message and exit code of a command stopped by a signal."""
+    from hrcsim.app import interrupts
+
+    # Every table goes to a temp file renamed only when complete, and a cell's manifest
+    # is written last: what an interrupt leaves is either finished or recomputed next time.
+    print(f"hrcsim: {what}; no partial result file was written (a cell without a verified "
+          "manifest.json is recomputed when the command is run again)", file=sys.stderr, flush=True)
+    return EXIT_TERMINATED if what == interrupts.SIGTERM_NAME else EXIT_INTERRUPTED
 
 
 def _main(argv: list[str] | None = None) -> int:

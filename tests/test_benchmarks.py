@@ -45,8 +45,6 @@ def test_the_entry_point_lists_every_benchmark_and_refuses_an_unknown_one():
 
 
 @pytest.mark.slow
-
-
 def test_quick_run_writes_json_with_the_expected_keys(tmp_path):
     """The CI run of ``make bench``'s benchmark, with a second variant that must change no record."""
     out = tmp_path / "quick.json"
@@ -93,8 +91,6 @@ def test_memory_reads_the_peak_rss_of_the_child_and_measures_hrcsim_run(tmp_path
 
 
 @pytest.mark.slow
-
-
 def test_overhead_quick_splits_the_planner_time_in_process_and_in_the_workers(tmp_path):
     """Recorded decisions and one real run with two workers: every solve() is timed, and the parts add up."""
     out = tmp_path / "ov.json"

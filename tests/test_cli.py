@@ -21,8 +21,6 @@ def hrcsim(*args, cwd=None):
 
 
 @pytest.mark.slow
-
-
 def test_run_writes_parquet_and_prints_summary(tmp_path):
     out = tmp_path / "cell"
     p = hrcsim("run", "human.p_follow=0.3", "human.p_error=0.4", "planner=adaptive", "n_humans=3", "seed=0",
@@ -94,8 +92,6 @@ def test_unknown_command():
 
 
 @pytest.mark.slow
-
-
 def test_render_writes_gantt_and_beliefs(tmp_path):
     p = hrcsim("render", "human.p_follow=0.3", "human.p_error=0.4", "episode_index=2", f"out={tmp_path}",
                "solver.processes=1", "render.frames=false", "render.gif=false")  # pictures: test_render.py
@@ -107,8 +103,6 @@ def test_render_writes_gantt_and_beliefs(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_render_with_more_devices_than_jax_sees_fails_with_a_message(tmp_path):
     p = hrcsim("render", "devices=3", "dynamics=event", f"out={tmp_path}", "render.frames=false", "render.gif=false")
     msg = p.stdout + p.stderr
@@ -163,8 +157,6 @@ def test_issue14_refused_at_once_with_exit_2(args, words, tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_multirun_runs_every_checked_cell(tmp_path):
     p = hrcsim("run", "-m", "human.p_error=0.1,0.4", "n_humans=1", "dynamics=event", "solver.processes=1",
                "quiet=true", f"out={tmp_path / 'mr'}", cwd=tmp_path)
@@ -261,7 +253,7 @@ import signal, sys, time, weakref
 signal.signal(signal.SIGINT, signal.default_int_handler)
 if sys.argv[1] == "hook":
     from hrcsim import cli
-    cli.redeliver_lost_interrupts()
+    from hrcsim.app import interrupts; interrupts.redeliver_lost_interrupts()
 
 class Held:
     pass
@@ -292,8 +284,6 @@ def test_an_interrupt_dropped_in_a_callback_is_delivered_again(mode, wait_s, out
 
 
 @pytest.mark.slow
-
-
 def test_a_reader_that_goes_away_neither_breaks_a_command_nor_loses_its_run(tmp_path):
     """``hrcsim --help | head -1`` and ``hrcsim run ... | head -1``: no traceback, and the run finishes."""
     for args in (["--help"], ["run", "--help"]):
@@ -309,8 +299,6 @@ def test_a_reader_that_goes_away_neither_breaks_a_command_nor_loses_its_run(tmp_
 
 
 @pytest.mark.slow
-
-
 def test_a_logged_run_says_it_compiles_and_keeps_library_chatter_out(tmp_path):
     """Output to a file (not a terminal): the compile notice on stderr at once, no matplotlib INFO line on
     stdout (its font cache is built on a first run: an empty MPLCONFIGDIR)."""

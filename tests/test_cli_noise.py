@@ -15,8 +15,6 @@ def hrcsim(*args):
 
 
 @pytest.mark.slow
-
-
 def test_render_with_mjx_prints_no_library_noise_and_keeps_it_as_debug_records(tmp_path):
     # dynamics=mjx imports mujoco.mjx (whose warp module prints when Warp is missing) and the
     # renderer imports PyOpenGL (which logs at INFO through Hydra's job logging)

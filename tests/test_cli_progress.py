@@ -48,8 +48,6 @@ def on_pty(args: list[str]) -> tuple[int, str]:
 
 
 @pytest.mark.slow
-
-
 def test_run_on_a_terminal_draws_progress(tmp_path):
     rc, text = on_pty([*RUN, f"out={tmp_path / 'cell'}"])
     assert rc == 0, text
@@ -62,8 +60,6 @@ def test_run_on_a_terminal_draws_progress(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_run_in_a_pipe_is_quiet(tmp_path):
     p = subprocess.run([sys.executable, "-m", "hrcsim.cli", *RUN, f"out={tmp_path / 'cell'}"],
                        capture_output=True, text=True, timeout=600)
@@ -75,8 +71,6 @@ def test_run_in_a_pipe_is_quiet(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_a_launcher_worker_on_the_terminal_logs_instead_of_drawing(tmp_path):
     """A process started by another hrcsim (a joblib worker, a local Ray job) does not redraw its bars."""
     master, slave = os.openpty()
@@ -90,8 +84,6 @@ def test_a_launcher_worker_on_the_terminal_logs_instead_of_drawing(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_quiet_on_a_terminal_draws_nothing(tmp_path):
     rc, text = on_pty(["run", "n_humans=4", "dynamics=event", "solver.processes=1", "quiet=true",
                        f"out={tmp_path / 'cell'}"])

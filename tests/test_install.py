@@ -47,8 +47,6 @@ def installed(tmp_path_factory):
 
 
 @pytest.mark.slow
-
-
 def test_every_module_imports_from_the_installed_package(installed):
     env_dir, work = installed
     code = (
@@ -63,8 +61,6 @@ def test_every_module_imports_from_the_installed_package(installed):
 
 
 @pytest.mark.slow
-
-
 def test_run_and_sweep_work_from_the_installed_package(installed):
     env_dir, work = installed
     hrcsim = str(env_dir / "bin" / "hrcsim")

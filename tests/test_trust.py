@@ -89,8 +89,6 @@ def hrcsim(*args, cwd):
 
 
 @pytest.mark.slow
-
-
 def test_a_callback_on_the_command_line_runs_only_with_trust(tmp_path):
     """``builtins.open(victim, 'w')`` as a callback: refused (the file kept), and run with --trust."""
     victim = tmp_path / "victim.txt"
@@ -109,8 +107,6 @@ def test_a_callback_on_the_command_line_runs_only_with_trust(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_a_sweep_file_that_copies_itself_into_a_pth_file_is_refused(tmp_path):
     """The shared-file attack: a callback that copies the file into site-packages' startup hooks."""
     evil = tmp_path / "evil.pth"

@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from hrcsim.app import output, progress
+from hrcsim.app import interrupts, output, progress
 from hrcsim.app.run import run_cell
 from hrcsim.config import conf_dir
 from hrcsim.paper.sweep import RESOLVER, SWEEP_JSON, Cell, hydra_value, load_spec, plan
@@ -199,6 +199,8 @@ def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path
         missing = [c.name for c in cells if c.name not in ok]
         if status == "finished" and missing:
             status = "incomplete"
+        if missing and interrupts.received():
+            status = "interrupted"  # a cell that a signal stopped, even where a library turned it into an error
         wall = time.time() - t0
         record.update(
             status=status, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), wall_s=round(wall, 1),

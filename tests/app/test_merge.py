@@ -51,8 +51,6 @@ def test_shard_spans_cover_the_cell_once_in_order():
 
 
 @pytest.mark.slow
-
-
 def test_merge_refuses_folders_that_are_not_the_shards_of_one_cell(tmp_path):
     p = hrcsim("merge", f"out={tmp_path / 'm'}", str(tmp_path / "nothing"))
     assert p.returncode == 2 and "not a finished shard (no manifest)" in p.stderr

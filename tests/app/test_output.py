@@ -51,8 +51,6 @@ def verified(folder: Path) -> dict:
 
 
 @pytest.mark.slow
-
-
 def test_two_runs_started_together_on_one_out_one_is_refused_naming_the_holder(tmp_path):
     out = tmp_path / "cell"
     cwd = tmp_path / "cwd"
@@ -80,8 +78,6 @@ def test_two_runs_started_together_on_one_out_one_is_refused_naming_the_holder(t
 
 
 @pytest.mark.slow
-
-
 def test_a_folder_held_by_another_process_is_refused_for_every_command(tmp_path):
     """The lock taken here, in the test's process: run, study, render, replay and sweep all refuse it."""
     from hrcsim.app import output
@@ -255,8 +251,6 @@ def test_every_command_refuses_an_unwritable_out_before_any_work(tmp_path, comma
 
 
 @pytest.mark.slow
-
-
 def test_other_config_over_out_is_refused_unless_overwrite(tmp_path):
     out, cwd = tmp_path / "cell", tmp_path / "cwd"
     assert hrcsim("run", *FAST, "seed=0", f"out={out}", cwd=cwd).returncode == 0
@@ -286,8 +280,6 @@ def test_other_config_over_out_is_refused_unless_overwrite(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_a_partial_folder_without_a_manifest_is_recomputed_and_said_so(tmp_path):
     out, cwd = tmp_path / "cell", tmp_path / "cwd"
     out.mkdir()
@@ -299,8 +291,6 @@ def test_a_partial_folder_without_a_manifest_is_recomputed_and_said_so(tmp_path)
 
 
 @pytest.mark.slow
-
-
 def test_study_and_render_refuse_to_replace_another_configs_output(tmp_path):
     cwd = tmp_path / "cwd"
     pics = tmp_path / "pics"
@@ -321,8 +311,6 @@ def test_study_and_render_refuse_to_replace_another_configs_output(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_a_sweep_refuses_cells_of_another_config_and_locks_its_folder(tmp_path):
     cwd, out = tmp_path / "cwd", tmp_path / "sweep"
     f = tmp_path / "one.yaml"
@@ -344,8 +332,6 @@ def test_a_sweep_refuses_cells_of_another_config_and_locks_its_folder(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_no_results_folder_in_the_working_folder_when_out_is_given(tmp_path):
     cwd = tmp_path / "cwd"
     out = tmp_path / "cell"

@@ -22,8 +22,6 @@ def hrcsim(*args, cwd=None):
 
 
 @pytest.mark.slow
-
-
 def test_study_writes_cell_folders_that_report_reads_and_that_equal_run(tmp_path):
     out = tmp_path / "study"
     p = hrcsim("study", *GRID, *FAST, f"out={out}")
@@ -58,8 +56,6 @@ def test_study_writes_cell_folders_that_report_reads_and_that_equal_run(tmp_path
 
 
 @pytest.mark.slow
-
-
 def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
     """A study cell's manifest holds the planner the batch ran (the scenario preset's and the
     command line's planner keys), so hrcsim run of that cell with the same keys finds it done."""
@@ -78,8 +74,6 @@ def test_study_cells_record_the_preset_and_overrides_they_ran_with(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_study_into_a_sweep_folder_of_another_config_is_refused(tmp_path):
     """Cell folders of another config (a sweep's) are never replaced without --force."""
     out = tmp_path / "sweep"

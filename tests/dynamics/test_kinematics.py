@@ -31,8 +31,6 @@ def trips(sim):
 
 
 @pytest.mark.slow
-
-
 def test_round_trip_transient_matches_stepped_room(sim, trips):
     cases, out = trips
     for b, (a, i, v) in enumerate(cases):

@@ -36,8 +36,6 @@ def batch():
 
 
 @pytest.mark.slow
-
-
 def test_episodes_end_done_with_physical_measures(batch):
     cfg, r = batch
     df = r.episodes

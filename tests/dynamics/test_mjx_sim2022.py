@@ -84,8 +84,6 @@ def test_kitting_scene_is_unchanged():
 
 
 @pytest.mark.slow
-
-
 def test_round_trips_take_distance_over_speed(room):
     sim = mjx_trip.TripSim(room)
     home = sim.home()
@@ -124,8 +122,6 @@ def batch():
 
 
 @pytest.mark.slow
-
-
 def test_episodes_end_done(batch):
     cfg, r = batch
     df = r.episodes

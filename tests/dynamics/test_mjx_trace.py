@@ -74,8 +74,6 @@ def both():
 
 
 @pytest.mark.slow
-
-
 def test_the_traced_loop_gives_the_batch_loops_states(both):
     _, plain, traced, _ = both
     assert len(plain) == len(traced) == ROUNDS

@@ -52,8 +52,6 @@ ALL_TRIPS = [(a, i) for a, places in enumerate(room_lib.PLACES) for i in range(l
 
 
 @pytest.mark.slow
-
-
 def test_round_trips_at_default_speeds(sim, home, batch_round_trip):
     agents = jnp.asarray([a for a, _ in ALL_TRIPS], jnp.int32)
     places = jnp.asarray([i for _, i in ALL_TRIPS], jnp.int32)
@@ -177,8 +175,6 @@ def test_clearance_and_red_light(sim, home):
 
 
 @pytest.mark.slow
-
-
 def test_mjx_matches_c_mujoco(sim):
     """Open-loop controls (one beyond the robot's ctrlrange) stepped by both engines."""
     m = sim.room.sim_model

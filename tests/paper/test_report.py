@@ -88,8 +88,6 @@ def study_dir(tmp_path_factory):
 
 
 @pytest.mark.slow
-
-
 def test_report_writes_tables_findings_and_figures(study_dir):
     r = report.build(study_dir)
     t3 = (study_dir / "table3.md").read_text()
@@ -124,8 +122,6 @@ def test_report_writes_tables_findings_and_figures(study_dir):
 
 
 @pytest.mark.slow
-
-
 def test_figures_have_no_cut_or_overlapping_text(study_dir, tmp_path, caplog):
     """Every figure the report writes, and the color split with a long note, lay out cleanly."""
     import logging
@@ -431,8 +427,6 @@ def ratio_dir(tmp_path_factory):
 
 
 @pytest.mark.slow
-
-
 def test_time_ratio_view_writes_each_finding_at_each_ratio(ratio_dir):
     r = report.build(ratio_dir)
     col = r["collection"]
@@ -477,8 +471,6 @@ def test_time_ratio_sweep_file_plans_the_27_cells_at_five_ratios():
 
 
 @pytest.mark.slow
-
-
 def test_the_report_folder_is_checked_and_locked_before_anything_is_written(tmp_path):
     """A file, an unwritable place and a folder a running command holds are refused with exit 2."""
     import subprocess

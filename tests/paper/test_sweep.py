@@ -48,8 +48,6 @@ def cell_dirs(root: Path) -> list[Path]:
 
 
 @pytest.mark.slow
-
-
 def test_shipped_sweeps_plan_without_errors():
     for f, n_cells in (("paper_tables", 27), ("sensitivity", 9), ("changing_humans", 21)):
         grids, cells, varying = sweep.plan(sweep.load_spec(REPO / "sweeps" / f"{f}.yaml"), ["n_humans=3"])

@@ -82,8 +82,6 @@ def _rgb(rgba):
 
 
 @pytest.mark.slow
-
-
 def test_cli_writes_every_file(episode):
     out, p = episode
     for name in ("gantt.png", "beliefs.png", "actions.csv", "episodes.parquet", "room.gif"):
@@ -226,8 +224,6 @@ def test_bad_render_values_fail_with_a_message(override, words, tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_a_gl_backend_that_cannot_render_is_a_clear_error(tmp_path):
     """A windowed backend without a display: one message naming it, exit 2, before any simulation."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}

@@ -90,8 +90,6 @@ def _playback(cfg, traced, speed):
 
 
 @pytest.mark.slow
-
-
 def test_the_traced_rollout_is_the_simulated_episode(batch_run, traced):
     pd.testing.assert_frame_equal(traced.actions.reset_index(drop=True), batch_run.actions.reset_index(drop=True))
     assert traced.t[0] == 0 and traced.t[-1] == pytest.approx(float(batch_run.episodes.t_end.iloc[0]))
@@ -144,8 +142,6 @@ def _legs(traced, dyn, acts, agent, walking_phase, first):
 
 
 @pytest.mark.slow
-
-
 def test_traced_legs_are_the_legs_mjx_steps(cfg, batch_run, traced):
     """Each leg of the trace, re-stepped on its own with MJX (``mjx_trip.trip_trace``) from its start."""
     _, eng, _ = simulate.build(cfg)

@@ -180,8 +180,6 @@ def test_pools_of_a_process_share_their_worker_processes():
 
 
 @pytest.mark.slow
-
-
 def test_non_adaptive_episodes_get_the_fixed_allocation_rule():
     """planner.fixed_allocation=reference: with no error term, the two non-adaptive planners plan alike and
     their episodes are the same; under the paper's costs, and under reference_pe (the sim2022 default), p_e = 0.35

@@ -50,8 +50,6 @@ def test_small_batch_completes_and_conserves_blocks():
 
 
 @pytest.mark.slow
-
-
 def test_same_seed_identical_and_batch_size_independent():
     cells = None
     cfg, a = _run(12, "human.p_follow=0.6", "human.p_error=0.4", "seed=3")

@@ -39,8 +39,6 @@ def config_hash(out, *overrides) -> str:
 
 
 @pytest.mark.slow
-
-
 def test_fallback_plans_past_the_allowed_share_fail_the_run_after_writing(tmp_path, capsys):
     """A tiny solver budget: every decision gets the greedy plan, and the human is assigned nothing."""
     out = tmp_path / "sweep" / "cell"
@@ -124,8 +122,6 @@ def test_a_degraded_cell_is_not_verified_and_says_why(tmp_path):
 
 
 @pytest.mark.slow
-
-
 def test_a_cell_whose_episodes_time_out_is_degraded_not_reported_as_zeros(tmp_path, capsys):
     """Every episode stops at a 300 s cap: the run says so, exits 2, and the report leaves the cell out."""
     out = tmp_path / "short"

@@ -33,8 +33,6 @@ def _cell(df, k):
 
 
 @pytest.mark.slow
-
-
 def test_the_oracle_plans_with_the_true_values(runs):
     df, _ = runs
     tr_cfg = compose_cfg("scenario=sim2022", "planner=oracle", "human.p_follow=0.3", "human.p_error=0.8")

@@ -49,8 +49,6 @@ CHILD = textwrap.dedent(
 
 
 @pytest.mark.slow
-
-
 def test_two_forced_cpu_devices_shard_the_batch_and_give_identical_records(tmp_path):
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     p = subprocess.run([sys.executable, "-c", CHILD, json.dumps(OVERRIDES), str(N), str(tmp_path)],

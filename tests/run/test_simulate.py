@@ -38,8 +38,6 @@ def test_a_reused_engine_gives_the_records_of_a_fresh_one():
 
 
 @pytest.mark.slow
-
-
 def test_only_the_first_run_of_an_engine_at_a_batch_shape_reports_compilation():
     cfg = _cfg("human.p_follow=0.6", "human.p_error=0.4", "batch_size=3")
     cell = population.cell_from_config(cfg.human, cfg.planner)

@@ -55,8 +55,6 @@ def test_batches_are_equal_and_padding_is_small(total, batch_size, multiple, exp
 
 
 @pytest.mark.slow
-
-
 def test_streamed_files_equal_in_memory_tables_and_repeat_across_batch_sizes(tmp_path):
     runs = {}
     for name, extra in (("a", ("batch_size=4",)), ("b", ("batch_size=4",)), ("c", ("batch_size=7",)),
