@@ -10,6 +10,7 @@ BENCHMARKS = {  # name -> (module, one line)
     "memory": ("benchmarks.memory", "peak RSS of `hrcsim run` against the number of humans"),
     "xcheck": ("benchmarks.xcheck", "do two runs (files, studies or sweeps) agree cell by cell? 95% CIs and Welch z"),
     "overhead": ("benchmarks.overhead", "planning wall per solved decision over CP-SAT solve(): build / search / rest"),
+    "solve_candidates": ("benchmarks.solve_candidates", "cheaper CP-SAT solves (merged models, hints) on the planner's models: ratio, changes"),
     "record": ("benchmarks.record", "record a run's planning decisions to npz (input of overhead and milp_baseline)"),
     "milp_baseline": ("benchmarks.milp_baseline", "the paper's MILPs in PuLP + CBC against CP-SAT: agreement and time"),
     "ref2022": ("benchmarks.ref2022", "the 2022 simulator itself on the paper's grid, headless (HiGHS): hrcsim's yardstick"),

@@ -253,3 +253,26 @@ def test_gpu_env_skips_a_pack_of_another_python_and_records_the_versions(tmp_pat
     assert "cores" in device and "jax " in device and "ortools " in device, device
     assert str(tree) in site.read_text()  # the tree itself is on the path for python -m hrcsim.cli
     assert not (tmp_path / "pack" / ".unpacked").exists()
+
+
+def test_merged_models_keep_each_part_optimal_and_a_hint_of_the_optimum_returns_it():
+    """``solve_candidates``: a merged model's optimum is the sum of its parts' (disjoint copies), of both kinds."""
+    from dataclasses import replace
+
+    from benchmarks import solve_candidates as sc
+
+    cfg = common.compose("dynamics=event", "scenario=sim2022")
+    rules = planner.rules_from_config(cfg.planner, cfg.scenario.release_on_selection)
+    ds = [replace(d, rules=rules) for d in common.load_decisions(overhead.SAMPLE_DECISIONS).decisions[:8]]
+    caught = sc.catch_models(ds, cfg.solver)
+    for kind in ("allocation", "schedule"):
+        group = [c for c in caught if c["kind"] == kind][:2]
+        assert len(group) == 2
+        merged = sc.merge([c["model"] for c in group])
+        assert len(merged.variables) == sum(len(c["model"].variables) for c in group)
+        _, r = sc.fastest(merged, group[0]["params"], 1)
+        assert int(r.status) == sc.OPTIMAL
+        assert r.objective_value == pytest.approx(sum(c["objective"] for c in group))
+        c = group[0]
+        _, r = sc.fastest(sc.hinted(c["model"], list(range(len(c["model"].variables))), c["solution"]), c["params"], 1)
+        assert list(r.solution) == c["solution"]
