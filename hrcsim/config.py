@@ -415,6 +415,10 @@ KEEP_ONE_ASSIGNED = ("include", "fallback")
 # planner.schedule_lags: the scheduling model's timing rules: none, or the 2022 scheduler's (its MILP,
 # planner.py:255-262, 293-307, and the assignment subtask it adds, tasks.py:185-194).
 SCHEDULE_LAGS = ("none", "code2022")
+# estimator.pending_check: which pending assignments make a human action a following observation: those
+# pending when it is chosen (action), or those the robot saw pending at its last decision or assignment
+# (robot: the 2022 robot's copy of its assignment list, robot.py:405, 456, 471).
+PENDING_CHECKS = ("action", "robot")
 # solver.allocation: one boolean per remaining subtask ("items"), or one count per class of subtasks
 # that the allocation model cannot tell apart ("classes": the same optimum, found faster; ties are
 # broken by the canonical rule of ``planning.planner.q_from_counts`` instead of by the search).
@@ -622,6 +626,12 @@ class EstimatorConfig:
     error_observed_at: str = param(
         "placement", OneOf(("placement", "selection")), "when a human placement is judged right or wrong: at "
         "placement (the robot sees the block) or at selection (the 2022 reference knows the action's type then)",
+    )
+    pending_check: str = param(
+        "action", OneOf(PENDING_CHECKS), "which pending assignments make an action a following observation "
+        "(the learnability check): action = those pending when the human chooses it; robot = those the robot saw "
+        "pending at its last decision or assignment, and those to the robot now (the 2022 robot, robot.py:405, "
+        "456, 471; docs/model.md)",
     )
     sn_scale: float = param(0.1, POSITIVE, "scale of the skew-normal error kernel")
     sn_shape: float = param(0.1, FINITE, "shape (skewness) of the skew-normal error kernel")

@@ -94,6 +94,7 @@ class EpisodeState(NamedTuple):
     r_phase: jax.Array  # R_* above
     r_act: jax.Array
     r_spot: jax.Array
+    r_seen_pending: jax.Array  # bool: assignments to the human were pending at the robot's last decision
     r_carry: jax.Array  # R3: color of the wrong block the robot went for (-1 none); read with
     # scenario.release_correction_on_start, where the spot is freed when the return starts
     r_end: jax.Array  # when the robot's action completes (inf: not yet known, or none)

@@ -65,6 +65,7 @@ class Engine:
         self.wrong_assign_class = {"assign": task.F_ASSIGN, "other": task.F_OTHER}[
             str(est_cfg.wrong_assign_class)]
         self.error_at_selection = str(est_cfg.error_observed_at) == "selection"
+        self.robot_pending_check = str(est_cfg.pending_check) == "robot"
         self.waits_first = True if robot_cfg is None else bool(robot_cfg.waits_for_first_action)
         # The study robot's code: its first plan waits through the human's assignments to it.
         self.first_plan_own = str(robot_cfg.first_plan_after) == "own_move"
@@ -112,6 +113,7 @@ class Engine:
             r_phase=jnp.int32(R_WAIT_FIRST if self.waits_first else R_NEEDS_PLAN),
             r_act=z,
             r_spot=jnp.int32(-1),
+            r_seen_pending=jnp.bool_(False),
             r_carry=jnp.int32(-1),
             r_end=INF,
             r_start=zf,
@@ -157,10 +159,20 @@ class Engine:
             pred_ok = pred_ok | ((self.pred >= 0) & (self.pred == robot_busy))
         return (s.spot_block < 0) & ~busy & pred_ok
 
+    def _pending_to_human(self, spot_state, spot_block, taking=None):
+        """Whether a spot assigned to the human waits for it (``taking``: the spot it has in hand, which the
+        2022 human removes from the robot's list when it chooses it)."""
+        pending = (spot_state == task.ASSIGNED_HUMAN) & (spot_block < 0)
+        if taking is not None:
+            pending = pending & (jnp.arange(task.N_SPOTS) != taking)
+        return pending.any()
+
     def _pending_assignments(self, s):
-        to_human = (s.spot_state == task.ASSIGNED_HUMAN) & (s.spot_block < 0)
+        """Whether assignments are pending for the learnability check (``estimator.pending_check``): to the
+        robot now, and to the human now (action) or as the robot last saw them (robot)."""
         to_robot = (s.spot_state == task.ASSIGNED_ROBOT_CORRECT) | (s.spot_state == task.ASSIGNED_ROBOT_WRONG)
-        return to_human.any() | to_robot.any()
+        to_human = s.r_seen_pending if self.robot_pending_check else self._pending_to_human(s.spot_state, s.spot_block)
+        return to_human | to_robot.any()
 
     # ------------------------------------------------------- human decision
     def _human_decides(self, ep: EpisodeParams, s: EpisodeState) -> EpisodeState:
@@ -494,6 +506,10 @@ class Engine:
             r_phase=jnp.where(has, new_phase, s.r_phase),
             r_act=jnp.where(has, action, s.r_act),
             r_spot=jnp.where(has & physical, spot, s.r_spot),
+            # the robot's view of its assignments to the human, refreshed at each decision (after its R2s)
+            r_seen_pending=jnp.where(
+                has, self._pending_to_human(state, spot_block, jnp.where(s.h_act == task.H_DO_ASSIGNED, s.h_spot, -1)),
+                s.r_seen_pending),
             r_carry=jnp.where(start, jnp.where(ret_start, s.spot_block[sp], -1), s.r_carry),
             r_end=jnp.where(start, r.end, s.r_end),
             r_start=jnp.where(has & physical, s.t, s.r_start),

@@ -347,6 +347,7 @@ class EstimatorSpec:
     empty_informative: bool
     wrong_assign_is_lead: bool  # a wrong H2 is F1 (True) or F3 (the 2022 code's coding)
     at_selection: bool  # a placement is judged when chosen (2022 world), else when the block lands
+    pending_as_robot_saw: bool = False  # the learnability check against the robot's view at its last decision
 
     @staticmethod
     def from_config(c) -> "EstimatorSpec":
@@ -370,6 +371,7 @@ class EstimatorSpec:
             empty_lead=float(c.empty_lead), empty_informative=bool(c.empty_assign_informative),
             wrong_assign_is_lead=str(c.wrong_assign_class) == "assign",
             at_selection=str(c.error_observed_at) == "selection",
+            pending_as_robot_saw=str(c.pending_check) == "robot",
         )
 
 
@@ -493,6 +495,7 @@ class Episode:
         self.r_phase = WAIT_FIRST if world.waits_first else NEEDS_PLAN
         self.r_act, self.r_spot, self.r_start, self.r_end = R_NONE, -1, 0.0, INF
         self.r_light = ()  # red-light intervals (absolute) of the robot's action
+        self.seen_pending = False  # the robot's view of its assignments to the human at its last decision
         self.log: list = []
         self.events = 0
         self.decisions: list = []
@@ -523,8 +526,14 @@ class Episode:
 
     def pending(self) -> bool:
         """Assignments pending either way (the relevance of a following observation, the paper's belief updates (§IV-B))."""
-        return any((s == ASSIGNED_HUMAN and self.block[i] < 0) or s in (TO_ROBOT_OK, TO_ROBOT_WRONG)
-                   for i, s in enumerate(self.state))
+        to_robot = any(s in (TO_ROBOT_OK, TO_ROBOT_WRONG) for s in self.state)
+        if self.w.est.pending_as_robot_saw:
+            return self.seen_pending or to_robot
+        return to_robot or self._waiting_for_human()
+
+    def _waiting_for_human(self, taking: int = -1) -> bool:
+        """A spot assigned to the human, empty, and not the one it has in hand (``taking``)."""
+        return any(s == ASSIGNED_HUMAN and self.block[i] < 0 and i != taking for i, s in enumerate(self.state))
 
     def light_on(self, t: float) -> Optional[float]:
         """When the busy robot keeps the human from the shared area (its table, sim2022) at t: the
@@ -828,6 +837,7 @@ class Episode:
             self.r_start, self.r_end = self.t, self.t + d_act
             self.r_light = tuple((self.t + lo, self.t + hi) for lo, hi in light)
         self.h_waiting = False  # the task may have changed: an idle human decides again
+        self.seen_pending = self._waiting_for_human(self.h_spot if self.h_act == H4 else -1)
 
     def robot_action_ends(self) -> None:
         w, spot = self.w, self.r_spot

@@ -64,10 +64,12 @@ KITTING_OPTIONS = (
     "human.drift.at_fraction=0.4", "human.drift.p_error=0.8",
     "scenario.human_stock=5", "scenario.robot_stock=1",
     "episode.timeout_s=460", "episode.max_events=38", "episode.log_actions=40",
+    "estimator.pending_check=robot",  # sim2022's rule in the room; sim2022-options takes kitting's
 )
 SIM2022_OPTIONS = (
     "human.speed=1.0", "human.drift.at_fraction=0.3", "human.drift.p_follow=0.9",
     "scenario.human_stock=5", "episode.timeout_s=150", "episode.log_actions=40",
+    "estimator.pending_check=action",
 )
 
 # What each case must exercise: (agent, act) pairs in the logs, and episode statuses.

@@ -26,6 +26,9 @@ estimator:
   prior_f: 0.8
   empty_assign_informative: false
   error_observed_at: selection
+  # The learnability check against the robot's copy of its assignments to the human, refreshed at its
+  # decisions and assignments (robot.py:405, 456, 471).
+  pending_check: robot
 dynamics:
   # mjx: at the kitting room's 0.05 s, near-ties at the table exclusion are lost on the grid and 2 of 81
   # cell means of the paper grid leave event's CIs; at 0.025 s all 81 agree (docs/mjx.md).
