@@ -115,6 +115,8 @@ class EpisodeState(NamedTuple):
     traj_pf: jax.Array
     traj_pe: jax.Array
     traj_assigned: jax.Array  # cumulative R2 count after each decision
+    traj_true_pf: jax.Array  # the human's current P_follow, P_error at each decision (after any drift)
+    traj_true_pe: jax.Array
     log: jax.Array  # (L, LOG_FIELDS) float32 action log, rows in completion order; unused rows NaN
     n_log: jax.Array
     phys: Any  # the dynamics backend's own state (``Dynamics.init_state``)

@@ -133,6 +133,8 @@ class Engine:
             traj_pf=jnp.full(d, jnp.nan, jnp.float32),
             traj_pe=jnp.full(d, jnp.nan, jnp.float32),
             traj_assigned=jnp.full(d, -1, jnp.int32),
+            traj_true_pf=jnp.full(d, jnp.nan, jnp.float32),
+            traj_true_pe=jnp.full(d, jnp.nan, jnp.float32),
             log=jnp.full((self.n_log, LOG_FIELDS), jnp.nan, jnp.float32),
             n_log=z,
             phys=self.dyn.init_state(),
@@ -526,6 +528,8 @@ class Engine:
             traj_pf=s.traj_pf.at[k].set(jnp.where(in_range, p_f, s.traj_pf[k])),
             traj_pe=s.traj_pe.at[k].set(jnp.where(in_range, p_e, s.traj_pe[k])),
             traj_assigned=s.traj_assigned.at[k].set(jnp.where(in_range, n_assigned, s.traj_assigned[k])),
+            traj_true_pf=s.traj_true_pf.at[k].set(jnp.where(in_range, s.p_follow, s.traj_true_pf[k])),
+            traj_true_pe=s.traj_true_pe.at[k].set(jnp.where(in_range, s.p_error, s.traj_true_pe[k])),
         )
 
 

@@ -15,6 +15,10 @@ from hrcsim.model import estimator, task
 from hrcsim.model.state import LOG_COLUMNS
 
 AGENTS = ("human", "robot")
+# Tracking lag: a belief has caught up with a changed human once its mean is within this of the
+# human's current value (the issue's definition of the lag after a change; docs/humans.md).
+LAG_TOLERANCE = 0.1
+TRACKED = (("p_f", "traj_pf", "traj_true_pf", "p_follow"), ("p_e", "traj_pe", "traj_true_pe", "p_error"))
 # An episode still running when its batch reached the round cap (``simulate.max_rounds``): set on
 # the host, after the engine's own statuses (task.STATUS_NAMES), so that no record stays "running".
 STATUS_ROUND_CAP = "round_cap"
@@ -87,6 +91,7 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
         "final_p_f": final_p_f,
         "final_p_e": final_p_e,
     }
+    d.update(tracking_columns(final, keep, cells, d["t_drift"], t_end))
     placed = np.asarray(final.placed)[keep]
     for a, agent in enumerate(AGENTS):
         for c, color in enumerate(task.COLORS):
@@ -99,6 +104,35 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
     d["n_actions_logged"] = np.asarray(final.n_log)[keep]
     d["n_correct_spots"] = (np.asarray(final.spot_state)[keep] == task.PLACED_CORRECT).sum(axis=1)
     return pd.DataFrame(d)
+
+
+def tracking_columns(final, keep, cells, t_drift, t_end) -> dict:
+    """Per episode and belief (p_f, p_e): the tracking error, mean |P the planner used - the human's current
+    P| over its recorded decisions, and the lag after a change of that P (``human.drift``): decisions and
+    seconds from the change until the first decision within ``LAG_TOLERANCE`` of the truth; censored
+    (True, with the decisions and time observed since the change) if none is; NaN without a change."""
+    t = np.asarray(final.traj_t, float)[keep]
+    valid = ~np.isnan(t)
+    n_valid = valid.sum(axis=1)
+    out = {}
+    for name, used, true, level in TRACKED:
+        err = np.abs(np.asarray(getattr(final, used), float)[keep] - np.asarray(getattr(final, true), float)[keep])
+        err = np.where(valid, err, 0.0)
+        out[f"tracking_{name}"] = np.where(n_valid > 0, err.sum(axis=1) / np.maximum(n_valid, 1), np.nan)
+        after_level = np.array([np.nan if getattr(c, level + "_after") is None else getattr(c, level + "_after")
+                                for c in cells], float)
+        changed = np.isfinite(t_drift) & np.isfinite(after_level) & (after_level != np.array([getattr(c, level) for c in cells], float))
+        after = valid & (t >= np.where(np.isfinite(t_drift), t_drift, np.inf)[:, None])
+        within = after & (err <= LAG_TOLERANCE)
+        caught = within.any(axis=1)
+        first_after, first_within = after.argmax(axis=1), within.argmax(axis=1)
+        t_within = np.take_along_axis(t, first_within[:, None], axis=1)[:, 0]
+        censored = changed & ~caught
+        out[f"lag_{name}_decisions"] = np.where(changed, np.where(caught, first_within - first_after,
+                                                                  after.sum(axis=1)), np.nan)
+        out[f"lag_{name}_s"] = np.where(changed, np.where(caught, t_within - t_drift, t_end - t_drift), np.nan)
+        out[f"lag_{name}_censored"] = censored
+    return out
 
 
 def action_frame(final, keep, rows) -> pd.DataFrame:
@@ -131,5 +165,7 @@ def trajectory_frame(final, keep, rows) -> pd.DataFrame:
             "p_f": np.asarray(final.traj_pf)[keep][valid],
             "p_e": np.asarray(final.traj_pe)[keep][valid],
             "cum_assigned_to_human": np.asarray(final.traj_assigned)[keep][valid],
+            "true_p_f": np.asarray(final.traj_true_pf)[keep][valid],
+            "true_p_e": np.asarray(final.traj_true_pe)[keep][valid],
         }
     )

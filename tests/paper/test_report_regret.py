@@ -1,4 +1,4 @@
-"""regret.md: cells paired with the oracle cell of the same humans; the tracking error by its definition."""
+"""regret.md: cells paired with the oracle cell of the same humans; a cell's tracking error from its episodes'."""
 
 from __future__ import annotations
 
@@ -31,9 +31,9 @@ def _cell(name, ep, tr=None):
 def test_regret_pairs_each_cell_with_the_oracle_of_its_humans():
     oracle = _cell("o", _episodes("oracle", [1, 1, 2, 2], [100.0, 110, 120, 130]))
     other_humans = _cell("o9", _episodes("oracle", [0, 0, 0, 0], [90.0] * N, p_follow=0.9))
-    tr = pd.DataFrame({"row": [0, 0, 1, 2, 3], "t": [0.0, 20, 0, 0, 0], "p_f": [0.5, 0.7, 0.3, 0.3, 0.4],
-                       "p_e": [0.4] * 5})
-    adaptive = _cell("a", _episodes("adaptive", [2, 1, 3, 2], [104.0, 110, 126, 130]), tr)
+    ep = _episodes("adaptive", [2, 1, 3, 2], [104.0, 110, 126, 130])
+    ep["tracking_p_f"], ep["tracking_p_e"] = [0.3, 0.0, 0.0, 0.1], 0.0
+    adaptive = _cell("a", ep)
     col = Collection(Path("x"), [oracle, adaptive, other_humans])
     df = regret.regret_table(col)
     assert list(df.cell) == ["a"] and list(df.oracle) == ["o"]
@@ -41,14 +41,11 @@ def test_regret_pairs_each_cell_with_the_oracle_of_its_humans():
     assert r.regret_n_human_errors == pytest.approx(np.mean([1, 0, 1, 0]))
     assert r.regret_makespan == pytest.approx(np.mean([4, 0, 6, 0]))
     assert r.regret_n_human_errors_lo < r.regret_n_human_errors < r.regret_n_human_errors_hi
-    # Tracking: episode 0 has |0.5 - 0.3| and |0.7 - 0.3| (mean 0.3), then 0, 0 and 0.1.
     assert r.tracking_p_f == pytest.approx(np.mean([0.3, 0.0, 0.0, 0.1]))
     assert r.tracking_p_e == pytest.approx(0.0)
     assert "| a | adaptive | 4 |" in regret.regret_markdown(col, df)
 
 
-def test_the_tracking_error_follows_the_drift():
-    tr = pd.DataFrame({"row": [0, 0], "t": [5.0, 15.0], "p_f": [0.3, 0.3], "p_e": [0.4, 0.4]})
-    ep = _episodes("adaptive", [0] * N, [100.0] * N, drift=0.9).iloc[:1]
-    tf, _ = regret.tracking_error(_cell("d", ep, tr))
-    assert tf == pytest.approx(np.mean([0.0, 0.6]))  # after t_drift = 10 s the truth is 0.9
+def test_a_table_without_tracking_columns_gives_no_tracking_error():
+    tf, te = regret.tracking_error(_cell("d", _episodes("adaptive", [0] * N, [100.0] * N)))
+    assert np.isnan(tf) and np.isnan(te)

@@ -4,8 +4,8 @@ planner's P_follow and P_error followed the human's true ones.
 Written when a folder holds ``planner=oracle`` cells. A cell is paired with the oracle cell whose
 episodes meet the same humans (seed, levels, drift, N: ``hrcsim.run.regret.SAME_HUMAN``); its regret
 is the mean per-episode difference with its 95 % t interval. The tracking error of a cell is the mean
-over its episodes of the mean |P used - true P| over the episode's decisions, the true value being
-the human's level before its drift (``t_drift``) and the drift level from then on.
+over its episodes of the mean |P used - the human's current P| over the episode's decisions
+(``hrcsim.run.metrics.tracking_columns``).
 """
 
 from __future__ import annotations
@@ -29,19 +29,10 @@ def _human_key(ep: pd.DataFrame) -> tuple:
 
 
 def tracking_error(c: Cell) -> tuple[float, float]:
-    """(P_follow, P_error) tracking errors of a cell; NaN without trajectories."""
-    tr, ep = c.trajectories, c.episodes
-    if tr is None or tr.empty or not tr.row.isin(ep.episode).all():
-        return float("nan"), float("nan")
-    m = tr.merge(ep[["episode", "p_follow", "p_error", "p_follow_after", "p_error_after", "t_drift"]],
-                 left_on="row", right_on="episode")
-    after = np.isfinite(m.t_drift.to_numpy()) & (m.t.to_numpy() >= m.t_drift.to_numpy())
-    out = []
-    for p, level, later in (("p_f", "p_follow", "p_follow_after"), ("p_e", "p_error", "p_error_after")):
-        true = np.where(after & m[later].notna().to_numpy(), m[later].to_numpy(), m[level].to_numpy())
-        m[f"err_{p}"] = np.abs(m[p].to_numpy() - true)
-        out.append(float(m.groupby("row")[f"err_{p}"].mean().mean()))
-    return out[0], out[1]
+    """(P_follow, P_error) tracking errors of a cell: the mean over its episodes of their own
+    (``tracking_p_f``, ``tracking_p_e`` in episodes.parquet); NaN where the table has none."""
+    ep = c.episodes
+    return tuple(float(ep[k].mean()) if k in ep else float("nan") for k in ("tracking_p_f", "tracking_p_e"))
 
 
 def regret_table(col: Collection) -> pd.DataFrame:
