@@ -49,3 +49,14 @@ def test_regret_pairs_each_cell_with_the_oracle_of_its_humans():
 def test_a_table_without_tracking_columns_gives_no_tracking_error():
     tf, te = regret.tracking_error(_cell("d", _episodes("adaptive", [0] * N, [100.0] * N)))
     assert np.isnan(tf) and np.isnan(te)
+
+
+def test_the_lag_median_is_kaplan_meier_over_censored_episodes():
+    ep = pd.DataFrame({"lag_p_f_s": [10.0, 20.0, 30.0, 40.0, np.nan], "lag_p_f_censored": [False, True, False,
+                                                                                          False, False]})
+    median, share, n = regret.tracking_lag(ep, "p_f")
+    # 4 changed episodes: events at 10, 30, 40, one censored at 20. KM: S(10) = 3/4, S(30) = 3/4 * 1/2 = 3/8.
+    assert n == 4 and share == pytest.approx(0.25) and median == pytest.approx(30.0)
+    ep["lag_p_f_censored"] = [False, True, True, True, False]
+    median, share, _ = regret.tracking_lag(ep, "p_f")
+    assert np.isnan(median) and share == pytest.approx(0.75)  # S(10) = 3/4 and no later event: no median

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from hrcsim import tables
 from hrcsim.paper.report.collect import Cell, Collection
 from hrcsim.paper.report.common import DIGITS, ORACLE
+from hrcsim.run import metrics
 from hrcsim.run import regret as regret_lib
 
 REGRET_SHOWN = {"n_human_errors": "errors", "makespan": "makespan, s", "human_idle_s": "human idle, s",
@@ -35,6 +37,25 @@ def tracking_error(c: Cell) -> tuple[float, float]:
     return tuple(float(ep[k].mean()) if k in ep else float("nan") for k in ("tracking_p_f", "tracking_p_e"))
 
 
+def tracking_lag(ep: pd.DataFrame, p: str) -> tuple[float, float, int]:
+    """(median lag in s, censored share, episodes with a change) of belief ``p`` (p_f, p_e) over a cell's
+    episodes: the Kaplan-Meier median (scipy's ``ecdf`` of right-censored data), NaN where the estimate
+    stays above one half (more than half censored) or nothing changed."""
+    if f"lag_{p}_s" not in ep:
+        return float("nan"), float("nan"), 0
+    lag, censored = ep[f"lag_{p}_s"].to_numpy(float), ep[f"lag_{p}_censored"].to_numpy(bool)
+    changed = np.isfinite(lag)
+    if not changed.any():
+        return float("nan"), float("nan"), 0
+    lag, censored = lag[changed], censored[changed]
+    if censored.all():
+        return float("nan"), 1.0, int(changed.sum())
+    sf = stats.ecdf(stats.CensoredData(uncensored=lag[~censored], right=lag[censored])).sf
+    below = sf.probabilities <= 0.5
+    median = float(sf.quantiles[below][0]) if below.any() else float("nan")
+    return median, float(censored.mean()), int(changed.sum())
+
+
 def regret_table(col: Collection) -> pd.DataFrame:
     """One row per non-oracle cell that has an oracle cell of the same humans."""
     oracles = {_human_key(c.episodes): c for c in col.cells if c.planner == ORACLE}
@@ -50,8 +71,18 @@ def regret_table(col: Collection) -> pd.DataFrame:
             row.update({f"regret_{m}": s.loc[m, "mean"], f"regret_{m}_lo": s.loc[m, "lo"],
                         f"regret_{m}_hi": s.loc[m, "hi"]})
         row.update({"tracking_p_f": tf, "tracking_p_e": te})
+        for p in ("p_f", "p_e"):
+            median, share, n = tracking_lag(c.episodes, p)
+            row.update({f"lag_{p}_median_s": median, f"lag_{p}_censored": share, f"lag_{p}_n": n})
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+LAG_NAMES = {"p_f": "P_follow", "p_e": "P_error"}
+
+
+def _lag(x) -> str:
+    return "—" if not np.isfinite(x) else f"{x:.1f}"
 
 
 def _num(x) -> str:
@@ -75,4 +106,15 @@ def regret_markdown(col: Collection, df: pd.DataFrame) -> str:
     rows = [[r["cell"], r["planner"], str(r["n"]), *(_ci(r, m) for m in REGRET_SHOWN),
              _num(r["tracking_p_f"]), _num(r["tracking_p_e"])] for r in df.to_dict("records")]
     lines.append(tables.markdown(pd.DataFrame(rows, columns=head)))
+    lag_rows = [[r["cell"], r["planner"], LAG_NAMES[p], str(r[f"lag_{p}_n"]), _lag(r[f"lag_{p}_median_s"]),
+                 f"{100 * r[f'lag_{p}_censored']:.0f} %"]
+                for r in df.to_dict("records") for p in LAG_NAMES if r.get(f"lag_{p}_n", 0)]
+    if lag_rows:
+        lines += ["", "## Tracking lag after the change", "",
+                  "Seconds from the human's change (`t_drift`) to the first decision whose belief is within "
+                  f"{metrics.LAG_TOLERANCE} of the human's current value: the Kaplan-Meier median over the episodes, "
+                  "episodes that never get there counted as censored at the end of their episode (— : more than "
+                  "half never do).", ""]
+        lines.append(tables.markdown(pd.DataFrame(
+            lag_rows, columns=["cell", "planner", "belief", "episodes changed", "median lag, s", "censored"])))
     return "\n".join(lines) + "\n"
