@@ -62,3 +62,15 @@ def test_a_documented_command_validates(page, cmd):
     if "--help" in args:
         return
     assert configs.precheck(overrides, multirun) >= 1
+
+
+SWEEP_FILES = sorted((REPO / "sweeps").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SWEEP_FILES, ids=[p.stem for p in SWEEP_FILES])
+def test_every_shipped_sweep_plans_and_its_header_runs_itself(path):
+    """A sweep file's cells plan (each checked), and the command in its header names that file."""
+    config.register()
+    _, cells, _ = sweep.plan(sweep.load_spec(path, trusted=True), ["n_humans=3"])
+    assert cells
+    assert f"hrcsim sweep sweeps/{path.name}" in path.read_text(), path.name
