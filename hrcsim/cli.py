@@ -108,8 +108,8 @@ def _guarded(fn, *args):
         return fn(*args)
     except UserError as exc:
         _fail(str(exc))
-    except Exception:
-        if interrupts.received():
+    except Exception as exc:
+        if interrupts.caused_by_signal(exc):
             raise KeyboardInterrupt() from None  # the error a signal caused: the signal, without a traceback
         raise
 
@@ -313,8 +313,12 @@ def main(argv: list[str] | None = None) -> int:
         return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
     except SystemExit as exc:
         # a signal that a library's error path turned into another error still ends as a signal
-        if interrupts.received() and exc.code not in (0, None):
-            return _stopped(interrupts.received())
+        if exc.code not in (0, None) and interrupts.caused_by_signal(exc):
+            return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
+        raise
+    except Exception as exc:
+        if interrupts.caused_by_signal(exc):
+            return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
         raise
     if interrupts.received() and code != 0:
         return _stopped(interrupts.received())

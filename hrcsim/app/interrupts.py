@@ -39,6 +39,21 @@ def received() -> str | None:
     return _RECEIVED[-1] if _RECEIVED else None
 
 
+def caused_by_signal(exc: BaseException | None) -> bool:
+    """Whether ``exc`` ends a command stopped by a signal: one arrived (``received``), or a
+    KeyboardInterrupt is in the exception's chain (raised while handling one, e.g. by a library
+    whose own signal handler took the Ctrl-C)."""
+    if received():
+        return True
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def install() -> None:
     """Record SIGINT (unless it is ignored, as in a background job) and SIGTERM, and raise them as
     KeyboardInterrupt; redeliver a Ctrl-C that a finalizer drops."""

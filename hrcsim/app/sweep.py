@@ -199,7 +199,7 @@ def _run(spec, file, overrides, command, grids, cells, varying, done, root: Path
         missing = [c.name for c in cells if c.name not in ok]
         if status == "finished" and missing:
             status = "incomplete"
-        if missing and interrupts.received():
+        if missing and interrupts.caused_by_signal(sys.exc_info()[1]):
             status = "interrupted"  # a cell that a signal stopped, even where a library turned it into an error
         wall = time.time() - t0
         record.update(

@@ -74,3 +74,41 @@ def test_a_sweep_cell_whose_interrupt_became_an_error_is_recorded_interrupted(tm
     assert rec["status"] == "interrupted", rec
     assert rec["missing"] == ["pf0.6_pe0.1_adaptive_n_humans2"], rec
     assert "Traceback" not in p.stdout + p.stderr and "RuntimeError" not in p.stderr, p.stderr
+
+
+# A library whose own handler takes the Ctrl-C and raises KeyboardInterrupt, which its error path then
+# turns into another error: hrcsim's handler never runs, the interrupt is only in the exception's chain.
+FOREIGN = """
+import signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
+from hrcsim import cli
+
+def body(argv):
+    try:
+        raise KeyboardInterrupt  # as a handler of the library's own would
+    except KeyboardInterrupt:
+        raise RuntimeError("the library's error")
+
+cli._main = body
+sys.exit(cli.main([]))
+"""
+
+
+def test_an_interrupt_only_in_the_exception_chain_still_exits_as_interrupted():
+    p = subprocess.run([sys.executable, "-c", FOREIGN], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert p.returncode == 130, (p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr and "hrcsim: interrupted" in p.stderr, p.stderr
+
+
+def test_the_chain_check_finds_an_interrupt_behind_other_errors():
+    from hrcsim.app import interrupts
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as k:
+            raise ValueError("b") from k
+    except ValueError as v:
+        chained = v
+    assert interrupts.caused_by_signal(chained)
+    assert not interrupts.caused_by_signal(ValueError("alone"))

@@ -263,8 +263,8 @@ def test_sigint_sweep_exits_cleanly_and_resumes_only_missing_cells(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    assert proc.returncode == 130, (proc.returncode, stdout, stderr)
-    assert "Traceback" not in stdout + stderr, stderr
+    assert proc.returncode == 130, (proc.returncode, stdout[-3000:], stderr[-6000:])
+    assert "Traceback" not in stdout + stderr, stderr[-6000:]
     assert "interrupted" in stderr and "missing: pf0.6_pe0.1_adaptive_n_humans40" in stdout, stdout + stderr
     assert manifest.verify(first).ok
     # nothing half-written in the interrupted cell: no temp file, no final table, no manifest
