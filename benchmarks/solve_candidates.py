@@ -178,7 +178,7 @@ def measure(caught, ks, repeats: int) -> list[dict]:
                 hints.append((name, h))
         for name, h in hints:
             t_cand, changed = 0.0, 0
-            for c, tb in zip(group, base):
+            for c in group:
                 t, r = fastest(hinted(c["model"], *h(c)), c["params"], repeats)
                 t_cand += t
                 changed += list(r.solution) != c["solution"]

@@ -309,26 +309,20 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout = PipeSafe(sys.stdout)
     try:
         code = _main(argv)
-    except KeyboardInterrupt:
-        return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
-    except SystemExit as exc:
-        # a signal that a library's error path turned into another error still ends as a signal
-        if exc.code not in (0, None) and interrupts.caused_by_signal(exc):
-            return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
+    except BaseException as exc:
+        # An interrupt, or an error (Hydra's exit 1 included) that a signal caused: the signal's exit.
+        succeeded = isinstance(exc, SystemExit) and exc.code in (0, None)
+        if not succeeded and interrupts.caused_by_signal(exc):
+            return _stopped()
         raise
-    except Exception as exc:
-        if interrupts.caused_by_signal(exc):
-            return _stopped(interrupts.received() or interrupts.SIGINT_NAME)
-        raise
-    if interrupts.received() and code != 0:
-        return _stopped(interrupts.received())
-    return code
+    return _stopped() if interrupts.received() and code != 0 else code
 
 
-def _stopped(what: str) -> int:
-    """The message and exit code of a command stopped by a signal."""
+def _stopped() -> int:
+    """The message and exit code of a command stopped by a signal (a Ctrl-C unless SIGTERM was received)."""
     from hrcsim.app import interrupts
 
+    what = interrupts.received() or interrupts.SIGINT_NAME
     # Every table goes to a temp file renamed only when complete, and a cell's manifest
     # is written last: what an interrupt leaves is either finished or recomputed next time.
     print(f"hrcsim: {what}; no partial result file was written (a cell without a verified "

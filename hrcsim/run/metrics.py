@@ -91,7 +91,7 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
         "final_p_f": final_p_f,
         "final_p_e": final_p_e,
     }
-    d.update(tracking_columns(final, keep, cells, d["t_drift"], t_end))
+    d.update(tracking_columns(final, keep, d))
     placed = np.asarray(final.placed)[keep]
     for a, agent in enumerate(AGENTS):
         for c, color in enumerate(task.COLORS):
@@ -106,32 +106,35 @@ def episode_frame(final, keep, table, rows, cfg, host, dyn) -> pd.DataFrame:
     return pd.DataFrame(d)
 
 
-def tracking_columns(final, keep, cells, t_drift, t_end) -> dict:
+def tracking_columns(final, keep, episodes: dict) -> dict:
     """Per episode and belief (p_f, p_e): the tracking error, mean |P the planner used - the human's current
     P| over its recorded decisions, and the lag after a change of that P (``human.drift``): decisions and
     seconds from the change until the first decision within ``LAG_TOLERANCE`` of the truth; censored
-    (True, with the decisions and time observed since the change) if none is; NaN without a change."""
+    (True, with the decisions and time observed since the change) if none is; NaN without a change.
+
+    ``episodes``: the episodes' columns ``t_drift``, ``t_end`` and each P's level before and after
+    (``p_follow``, ``p_follow_after``, ...; NaN after: no change)."""
     t = np.asarray(final.traj_t, float)[keep]
+    t_drift, t_end = np.asarray(episodes["t_drift"], float), np.asarray(episodes["t_end"], float)
     valid = ~np.isnan(t)
     n_valid = valid.sum(axis=1)
+    after = valid & (t >= np.where(np.isfinite(t_drift), t_drift, np.inf)[:, None])
+    first_after = after.argmax(axis=1)
     out = {}
     for name, used, true, level in TRACKED:
         err = np.abs(np.asarray(getattr(final, used), float)[keep] - np.asarray(getattr(final, true), float)[keep])
         err = np.where(valid, err, 0.0)
         out[f"tracking_{name}"] = np.where(n_valid > 0, err.sum(axis=1) / np.maximum(n_valid, 1), np.nan)
-        after_level = np.array([np.nan if getattr(c, level + "_after") is None else getattr(c, level + "_after")
-                                for c in cells], float)
-        changed = np.isfinite(t_drift) & np.isfinite(after_level) & (after_level != np.array([getattr(c, level) for c in cells], float))
-        after = valid & (t >= np.where(np.isfinite(t_drift), t_drift, np.inf)[:, None])
+        before, later = np.asarray(episodes[level], float), np.asarray(episodes[level + "_after"], float)
+        changed = np.isfinite(t_drift) & np.isfinite(later) & (later != before)
         within = after & (err <= LAG_TOLERANCE)
         caught = within.any(axis=1)
-        first_after, first_within = after.argmax(axis=1), within.argmax(axis=1)
+        first_within = within.argmax(axis=1)
         t_within = np.take_along_axis(t, first_within[:, None], axis=1)[:, 0]
-        censored = changed & ~caught
         out[f"lag_{name}_decisions"] = np.where(changed, np.where(caught, first_within - first_after,
                                                                   after.sum(axis=1)), np.nan)
         out[f"lag_{name}_s"] = np.where(changed, np.where(caught, t_within - t_drift, t_end - t_drift), np.nan)
-        out[f"lag_{name}_censored"] = censored
+        out[f"lag_{name}_censored"] = changed & ~caught
     return out
 
 

@@ -20,6 +20,7 @@ from hrcsim.paper.report.common import DIGITS, ORACLE
 from hrcsim.run import metrics
 from hrcsim.run import regret as regret_lib
 
+BELIEFS = {"p_f": "P_follow", "p_e": "P_error"}  # the beliefs tracked (hrcsim.run.metrics.TRACKED)
 REGRET_SHOWN = {"n_human_errors": "errors", "makespan": "makespan, s", "human_idle_s": "human idle, s",
                 "n_assigned_to_human": "assigned to human"}
 
@@ -34,7 +35,7 @@ def tracking_error(c: Cell) -> tuple[float, float]:
     """(P_follow, P_error) tracking errors of a cell: the mean over its episodes of their own
     (``tracking_p_f``, ``tracking_p_e`` in episodes.parquet); NaN where the table has none."""
     ep = c.episodes
-    return tuple(float(ep[k].mean()) if k in ep else float("nan") for k in ("tracking_p_f", "tracking_p_e"))
+    return tuple(float(ep[f"tracking_{p}"].mean()) if f"tracking_{p}" in ep else float("nan") for p in BELIEFS)
 
 
 def tracking_lag(ep: pd.DataFrame, p: str) -> tuple[float, float, int]:
@@ -71,14 +72,11 @@ def regret_table(col: Collection) -> pd.DataFrame:
             row.update({f"regret_{m}": s.loc[m, "mean"], f"regret_{m}_lo": s.loc[m, "lo"],
                         f"regret_{m}_hi": s.loc[m, "hi"]})
         row.update({"tracking_p_f": tf, "tracking_p_e": te})
-        for p in ("p_f", "p_e"):
+        for p in BELIEFS:
             median, share, n = tracking_lag(c.episodes, p)
             row.update({f"lag_{p}_median_s": median, f"lag_{p}_censored": share, f"lag_{p}_n": n})
         rows.append(row)
     return pd.DataFrame(rows)
-
-
-LAG_NAMES = {"p_f": "P_follow", "p_e": "P_error"}
 
 
 def _lag(x) -> str:
@@ -106,9 +104,9 @@ def regret_markdown(col: Collection, df: pd.DataFrame) -> str:
     rows = [[r["cell"], r["planner"], str(r["n"]), *(_ci(r, m) for m in REGRET_SHOWN),
              _num(r["tracking_p_f"]), _num(r["tracking_p_e"])] for r in df.to_dict("records")]
     lines.append(tables.markdown(pd.DataFrame(rows, columns=head)))
-    lag_rows = [[r["cell"], r["planner"], LAG_NAMES[p], str(r[f"lag_{p}_n"]), _lag(r[f"lag_{p}_median_s"]),
+    lag_rows = [[r["cell"], r["planner"], BELIEFS[p], str(r[f"lag_{p}_n"]), _lag(r[f"lag_{p}_median_s"]),
                  f"{100 * r[f'lag_{p}_censored']:.0f} %"]
-                for r in df.to_dict("records") for p in LAG_NAMES if r.get(f"lag_{p}_n", 0)]
+                for r in df.to_dict("records") for p in BELIEFS if r.get(f"lag_{p}_n", 0)]
     if lag_rows:
         lines += ["", "## Tracking lag after the change", "",
                   "Seconds from the human's change (`t_drift`) to the first decision whose belief is within "
